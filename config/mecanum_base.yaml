@@ -1,0 +1,43 @@
+# mecanum_base parameters: one file for both nodes (ros2 run ... --ros-args --params-file).
+# Wheel order everywhere: front-right, front-left, rear-left, rear-right. Units SI.
+/**:
+  ros__parameters:
+    # geometry (both nodes)
+    wheel_radius: 0.05  # wheel radius r [m]
+    half_track_width: 0.2  # a: half the track width, lateral distance wheel contact to centre [m]
+    half_wheelbase: 0.15  # b: half the wheelbase, longitudinal distance wheel contact to centre [m]
+    wheel_joint_names: [front_right_wheel_joint, front_left_wheel_joint, rear_left_wheel_joint, rear_right_wheel_joint]  # joint names in wheel order: front-right, front-left, rear-left, rear-right
+    # mecanum_driver
+    cmd_vel_timeout: 0.5  # no cmd_vel for this long [s] and the wheels are commanded to zero; 0 disables
+    command_rate: 50.0  # rate of the steady wheel_commands stream [Hz]
+    max_wheel_speed: 30.0  # largest wheel speed commanded [rad/s]; a faster command is scaled down as a whole
+    linear.x.max_velocity: 0.0  # body limit on |vx| [m/s]; 0 is off
+    linear.y.max_velocity: 0.0  # body limit on |vy| [m/s]; 0 is off
+    angular.z.max_velocity: 0.0  # body limit on |wz| [rad/s]; 0 is off
+    linear.x.max_acceleration: 0.0  # body limit on |dvx/dt| [m/s^2]; 0 is off
+    linear.y.max_acceleration: 0.0  # body limit on |dvy/dt| [m/s^2]; 0 is off
+    angular.z.max_acceleration: 0.0  # body limit on |dwz/dt| [rad/s^2]; 0 is off
+    feedback_timeout: 0.5  # a wheel_states interval longer than this [s] is a gap: not integrated
+    open_loop: false  # integrate odometry from the commanded twist instead of wheel_states
+    publish_tf: true  # publish odom -> base_link on /tf (when tf2_msgs is installed)
+    odom_frame_id: odom  # frame of the odometry
+    base_frame_id: base_link  # child frame of the odometry
+    pose_covariance_diagonal: [0.001, 0.001, 1000000.0, 1000000.0, 1000000.0, 0.01]  # diagonal of the odometry pose covariance (x, y, z, roll, pitch, yaw)
+    twist_covariance_diagonal: [0.001, 0.001, 1000000.0, 1000000.0, 1000000.0, 0.01]  # diagonal of the odometry twist covariance (x, y, z, roll, pitch, yaw)
+    use_stamped_cmd_vel: false  # cmd_vel is geometry_msgs/TwistStamped instead of Twist (read at start-up)
+    # mecanum_sim
+    mass: 10.0  # m: mass of the robot [kg]
+    inertia_z: 0.35  # Iz: moment of inertia of the body about z [kg m^2]
+    wheel_inertia: 0.001  # Iw: inertia of one wheel about its axle [kg m^2]
+    viscous_friction: 0.01  # D_M = d I: viscous friction at each wheel [N m s/rad]
+    max_wheel_torque: 2.0  # ESC torque limit at each wheel [N m]
+    esc_kp: 0.1  # ESC speed loop proportional gain [N m s/rad]
+    esc_ki: 1.0  # ESC speed loop integral gain [N m/rad]
+    physics_rate: 1000.0  # model and ESC update rate [Hz]
+    feedback_rate: 100.0  # wheel_states and ground_truth rate [Hz]
+    command_timeout: 0.5  # ESC failsafe: no wheel_commands for this long [s] and the setpoints go to zero; 0 disables
+    publish_clock: false  # own the time: publish /clock (read at start-up)
+    real_time_factor: 1.0  # simulated seconds per wall second with publish_clock; 0 runs as fast as it can
+    encoder_ticks_per_rev: 0  # quantize wheel positions to this resolution; 0 is off
+    feedback_noise_std: 0.0  # std of Gaussian noise on wheel velocity feedback [rad/s]
+    noise_seed: 0  # seed of the feedback noise

@@ -1,0 +1,228 @@
+"""mecanum_driver: cmd_vel -> four wheel speed commands; wheel_states -> odom (and /tf)."""
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import TransformStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from .kinematics import MecanumKinematics, desaturate
+from .limits import TwistLimiter
+from .odometry import WheelOdometry
+from .params import DRIVER
+from .ros_common import (BadInput, declare_schema, diagnostic_status, main_for,
+                         stamp_to_sec)
+
+try:  # tf2_msgs is not on PyPI: publish /tf only where it is installed
+    from tf2_msgs.msg import TFMessage
+except ImportError:
+    TFMessage = None
+
+_AXES = ('linear.x', 'linear.y', 'angular.z')
+_ZERO = (0.0, 0.0, 0.0)
+
+
+class MecanumDriver(Node):
+    """The base driver: thin glue around the kinematics, the limiter and the odometry."""
+
+    def __init__(self):
+        super().__init__('mecanum_driver')
+        self.bad = BadInput(self.get_logger())
+        self.saturations = 0
+        self.target = _ZERO            # the last good cmd_vel, ROS frame
+        self.commanded = _ZERO         # the twist the wheels were last commanded
+        self.last_cmd_time = None      # arrival of the last good cmd_vel, node clock
+        self.last_send_time = self.get_clock().now()
+        self.last_feedback_time = None
+        self.odometry = None
+        self.command_timer = None
+        self.p = declare_schema(self, DRIVER, self._configure)
+        self._configure()
+
+        stamped = self.p['use_stamped_cmd_vel']
+        self.create_subscription(TwistStamped if stamped else Twist, 'cmd_vel',
+                                 self._on_cmd_vel, 10)
+        self.create_subscription(JointState, 'wheel_states', self._on_wheel_states, 10)
+        self.wheel_pub = self.create_publisher(Float64MultiArray, 'wheel_commands', 10)
+        self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
+        self.tf_pub = self.create_publisher(TFMessage, '/tf', 10) if TFMessage else None
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_service(Trigger, 'reset_odometry', self._on_reset_odometry)
+        self.create_timer(1.0, self._publish_diagnostics)
+
+    # Parameters ------------------------------------------------------------------------
+
+    def _configure(self):
+        p = self.p = {name: self.get_parameter(name).value for name in self.p}
+        self.kinematics = MecanumKinematics(
+            p['wheel_radius'], p['half_track_width'], p['half_wheelbase'])
+        self.limiter = TwistLimiter(
+            [p[axis + '.max_velocity'] for axis in _AXES],
+            [p[axis + '.max_acceleration'] for axis in _AXES])
+        if self.odometry is None:
+            self.odometry = WheelOdometry(self.kinematics, p['feedback_timeout'])
+        else:  # keep the pose; the new geometry applies from the next interval on
+            self.odometry.kinematics = self.kinematics
+            self.odometry.max_gap = p['feedback_timeout']
+        self.joint_names = list(p['wheel_joint_names'])
+        self._joint_index = {}
+        self._pose_cov = _diagonal(p['pose_covariance_diagonal'])
+        self._twist_cov = _diagonal(p['twist_covariance_diagonal'])
+        period = 1.0 / p['command_rate']
+        if self.command_timer is None or self.command_timer.timer_period_ns != int(period * 1e9):
+            if self.command_timer is not None:
+                self.destroy_timer(self.command_timer)
+            self.command_timer = self.create_timer(period, self._send_wheel_commands)
+
+    # Commands --------------------------------------------------------------------------
+
+    def _on_cmd_vel(self, msg):
+        twist = msg.twist if isinstance(msg, TwistStamped) else msg
+        v = (twist.linear.x, twist.linear.y, twist.angular.z)
+        if not all(math.isfinite(c) for c in v):
+            self.bad('nan_command', 'cmd_vel with a NaN or infinite value %r' % (v,))
+            return
+        self.target = v
+        self.last_cmd_time = self.get_clock().now()
+        self._send_wheel_commands()
+
+    def _send_wheel_commands(self):
+        """Command the wheels now: limits, inverse kinematics, desaturation (steady stream)."""
+        now = self.get_clock().now()
+        dt = (now - self.last_send_time).nanoseconds * 1e-9
+        self.last_send_time = now
+        timeout = self.p['cmd_vel_timeout']
+        target = self.target
+        if self.last_cmd_time is None or (
+                timeout > 0.0 and (now - self.last_cmd_time).nanoseconds * 1e-9 > timeout):
+            target = _ZERO
+        twist, _ = self.limiter.limit(target, self.commanded, dt)
+        wheels, scale = desaturate(self.kinematics.inverse(*twist), self.p['max_wheel_speed'])
+        if scale < 1.0:
+            self.saturations += 1
+            twist = [c * scale for c in twist]
+        if self.p['open_loop'] and dt > 0.0:
+            self.odometry.pose.update_from_twist(*self.commanded, dt)
+            self._publish_odometry(now.to_msg())
+        self.commanded = tuple(twist)
+        self.wheel_pub.publish(Float64MultiArray(data=wheels.tolist()))
+
+    # Feedback --------------------------------------------------------------------------
+
+    def _wheel_order(self, names):
+        """Indices of our four joints in a JointState's name list, or None (and why)."""
+        key = tuple(names)
+        found = self._joint_index.get(key)
+        if found is None:
+            where = {n: i for i, n in enumerate(names)}
+            missing = [n for n in self.joint_names if n not in where]
+            if missing or len(where) != len(names):
+                reason = ('missing joints %s' % missing) if missing else 'repeated joint names'
+                return None, reason
+            found = self._joint_index[key] = [where[n] for n in self.joint_names]
+        return found, None
+
+    def _on_wheel_states(self, msg):
+        if self.p['open_loop']:
+            return
+        order, reason = self._wheel_order(msg.name)
+        if order is None:
+            self.bad('joint_names', 'wheel_states with %s (got %s)' % (reason, list(msg.name)))
+            return
+        n = len(msg.name)
+        if len(msg.position) not in (0, n) or len(msg.velocity) not in (0, n):
+            self.bad('array_lengths', 'wheel_states with %d names, %d positions, %d velocities'
+                     % (n, len(msg.position), len(msg.velocity)))
+            return
+        positions = [msg.position[i] for i in order] if msg.position else None
+        velocities = [msg.velocity[i] for i in order] if msg.velocity else None
+        values = (positions or []) + (velocities or [])
+        if not values or not all(math.isfinite(x) for x in values):
+            self.bad('nan_feedback', 'wheel_states with no data or a NaN/infinite value')
+            return
+        stamp = msg.header.stamp
+        now = self.get_clock().now()
+        if stamp.sec == 0 and stamp.nanosec == 0:
+            stamp = now.to_msg()
+        reason = self.odometry.update(stamp_to_sec(stamp), positions, velocities)
+        self.last_feedback_time = now
+        if reason is not None:
+            self.bad(reason, 'wheel_states: %s at t=%.3f' % (reason.replace('_', ' '),
+                                                           stamp_to_sec(stamp)))
+            return
+        self._publish_odometry(stamp)
+
+    def _publish_odometry(self, stamp):
+        pose = self.odometry.pose
+        msg = Odometry()
+        msg.header.stamp = stamp
+        msg.header.frame_id = self.p['odom_frame_id']
+        msg.child_frame_id = self.p['base_frame_id']
+        msg.pose.pose.position.x = float(pose.x)
+        msg.pose.pose.position.y = float(pose.y)
+        q = msg.pose.pose.orientation
+        q.x, q.y, q.z, q.w = pose.quaternion
+        msg.pose.covariance = self._pose_cov
+        msg.twist.twist.linear.x = float(pose.vx)
+        msg.twist.twist.linear.y = float(pose.vy)
+        msg.twist.twist.angular.z = float(pose.wz)
+        msg.twist.covariance = self._twist_cov
+        self.odom_pub.publish(msg)
+        if self.tf_pub is not None and self.p['publish_tf']:
+            t = TransformStamped()
+            t.header = msg.header
+            t.child_frame_id = msg.child_frame_id
+            t.transform.translation.x = msg.pose.pose.position.x
+            t.transform.translation.y = msg.pose.pose.position.y
+            t.transform.rotation = msg.pose.pose.orientation
+            self.tf_pub.publish(TFMessage(transforms=[t]))
+
+    # Services and diagnostics ----------------------------------------------------------
+
+    def _on_reset_odometry(self, request, response):
+        self.odometry.pose.reset()
+        response.success = True
+        response.message = 'odometry pose reset to zero'
+        self.get_logger().info(response.message)
+        return response
+
+    def _publish_diagnostics(self):
+        now = self.get_clock().now()
+
+        def age(t):
+            return (now - t).nanoseconds * 1e-9 if t is not None else -1.0
+
+        values = {
+            'command_age': age(self.last_cmd_time),
+            'feedback_age': age(self.last_feedback_time),
+            'slip_residual': float(self.odometry.slip),
+            'saturation_count': self.saturations,
+            'bad_input_count': self.bad.total,
+        }
+        values.update(('bad_input.' + k, v) for k, v in sorted(self.bad.counts.items()))
+        stale = not self.p['open_loop'] and not (
+            0.0 <= values['feedback_age'] <= self.p['feedback_timeout'])
+        level = DiagnosticStatus.WARN if stale or self.bad.total else DiagnosticStatus.OK
+        message = 'no wheel feedback' if stale else (
+            '%d bad inputs ignored' % self.bad.total if self.bad.total else 'ok')
+        msg = DiagnosticArray()
+        msg.header.stamp = now.to_msg()
+        msg.status = [diagnostic_status(self.get_fully_qualified_name(), level, message, values)]
+        self.diag_pub.publish(msg)
+
+
+def _diagonal(six):
+    cov = [0.0] * 36
+    for i, v in enumerate(six):
+        cov[7 * i] = float(v)
+    return cov
+
+
+main = main_for(MecanumDriver)
+
+if __name__ == '__main__':
+    main()

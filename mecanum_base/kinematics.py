@@ -1,0 +1,92 @@
+"""Kinematics of the four-Mecanum-wheel O-rectangle base (paper eq. 1-11). Pure numpy.
+
+Frames. The paper has x to the RIGHT and y FORWARD; ROS (REP 103) has x forward, y left.
+A body twist maps as  paper (vx, vy, w) = ROS (-vy, vx, wz); `ros_to_paper` and
+`paper_to_ros` are the only places that mapping is written. Everything else here is in the
+ROS frame.
+
+Wheels, in this order everywhere: 1 front-right, 2 front-left, 3 rear-left, 4 rear-right.
+A wheel's speed is positive when that wheel alone would push the robot forward.
+"""
+
+import math
+
+import numpy as np
+
+WHEELS = ('front_right', 'front_left', 'rear_left', 'rear_right')
+
+# The direction of wheel space that moves the body not at all (the null space of J+).
+NULL_DIRECTION = np.array([1.0, 1.0, -1.0, -1.0]) / 2.0
+
+
+def ros_to_paper(vx, vy, wz):
+    """ROS body twist (x fwd, y left) -> the paper's (x right, y fwd)."""
+    return -vy, vx, wz
+
+
+def paper_to_ros(vx_p, vy_p, w):
+    """Paper body twist (x right, y fwd) -> ROS (x fwd, y left)."""
+    return vy_p, -vx_p, w
+
+
+class MecanumKinematics:
+    """Inverse and forward kinematics for wheel radius r, half track a, half wheelbase b."""
+
+    def __init__(self, wheel_radius, half_track_width, half_wheelbase):
+        r, a, b = float(wheel_radius), float(half_track_width), float(half_wheelbase)
+        if not (r > 0 and a >= 0 and b >= 0 and a + b > 0) or not all(
+                math.isfinite(v) for v in (r, a, b)):
+            raise ValueError('need wheel_radius > 0, a >= 0, b >= 0, a + b > 0 (got %r, %r, %r)'
+                             % (r, a, b))
+        self.wheel_radius = r
+        self.half_track_width = a
+        self.half_wheelbase = b
+        k = self.k = a + b
+        # Inverse kinematics, ROS frame (paper eq. 4-7 through ros_to_paper):
+        #   w = J @ (vx, vy, wz)
+        self.J = np.array([
+            [1.0, 1.0, k],
+            [1.0, -1.0, -k],
+            [1.0, 1.0, -k],
+            [1.0, -1.0, k],
+        ]) / r
+        # Forward kinematics, ROS frame (paper eq. 8-11): the least-squares inverse J+ of J.
+        self.J_pinv = (r / 4.0) * np.array([
+            [1.0, 1.0, 1.0, 1.0],
+            [1.0, -1.0, 1.0, -1.0],
+            [1.0 / k, -1.0 / k, -1.0 / k, 1.0 / k],
+        ])
+
+    def inverse(self, vx, vy, wz):
+        """Body twist (m/s, m/s, rad/s) -> four wheel speeds (rad/s), ndarray. Paper eq. 4-7."""
+        return self.J @ (vx, vy, wz)
+
+    def forward(self, w):
+        """Four wheel speeds (rad/s) -> body twist (vx, vy, wz), ndarray. Paper eq. 8-11.
+
+        The same map takes four wheel angle increments (rad) to the body's displacement.
+        """
+        return self.J_pinv @ w
+
+    @staticmethod
+    def slip(w):
+        """Component of w along the null direction (1, 1, -1, -1)/2, in rad/s.
+
+        Wheels that roll without slip on a rigid body give zero; anything else is slip or an
+        inconsistency between the four measurements.
+        """
+        return float(NULL_DIRECTION @ w)
+
+
+def desaturate(w, max_wheel_speed):
+    """Scale four wheel speeds together so none exceeds max_wheel_speed.
+
+    Returns (speeds as ndarray, scale) with scale <= 1; scaling all four by one factor keeps the
+    direction of the body's motion (vx : vy : wz) and only slows it down.
+    """
+    w = np.asarray(w, dtype=float)
+    peak = float(np.max(np.abs(w)))
+    if peak <= max_wheel_speed:
+        return w, 1.0
+    scale = max_wheel_speed / peak
+    return w * scale, scale

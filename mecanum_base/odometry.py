@@ -1,0 +1,113 @@
+"""Planar pose integration on SE(2), exact for a constant body twist. Pure Python.
+
+Frames: ROS. The pose (x, y, yaw) is that of base_link in odom; a displacement
+(dx, dy, dyaw) is in base_link at the start of the interval.
+"""
+
+import math
+
+
+def _sinc(t):
+    """sin(t)/t, exact to double precision also near t = 0."""
+    return 1.0 - t * t / 6.0 if abs(t) < 1e-4 else math.sin(t) / t
+
+
+def se2_exp(ux, uy, theta):
+    """Displacement in the start frame after moving with a constant body twist.
+
+    (ux, uy, theta) = twist * dt. This is the SE(2) exponential: the robot follows the arc,
+    not the chord, so a constant twist integrates without error whatever dt is. Written
+    with sin(t)/t and (1 - cos t)/t = sin(t/2) * sinc(t/2), which lose nothing as t -> 0.
+    """
+    s = _sinc(theta)
+    c = math.sin(0.5 * theta) * _sinc(0.5 * theta)
+    return s * ux - c * uy, c * ux + s * uy
+
+
+def wrap_angle(a):
+    """Angle in [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class Odometry:
+    """Pose of the base in the odometry frame, integrated one interval at a time."""
+
+    def __init__(self):
+        self.reset()
+
+    def reset(self):
+        """Pose and twist back to zero."""
+        self.x = self.y = self.yaw = 0.0
+        self.vx = self.vy = self.wz = 0.0
+
+    def integrate(self, ux, uy, theta):
+        """Add a body displacement (ux, uy, theta) = twist * dt, integrated on the arc."""
+        dx, dy = se2_exp(ux, uy, theta)
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        self.x += c * dx - s * dy
+        self.y += s * dx + c * dy
+        self.yaw = wrap_angle(self.yaw + theta)
+
+    def update(self, displacement, twist):
+        """Integrate one interval: its body displacement and the twist at its end."""
+        self.integrate(*displacement)
+        self.vx, self.vy, self.wz = twist
+
+    def update_from_twist(self, vx, vy, wz, dt):
+        """Integrate a constant body twist held for dt seconds."""
+        self.integrate(vx * dt, vy * dt, wz * dt)
+        self.vx, self.vy, self.wz = vx, vy, wz
+
+    @property
+    def quaternion(self):
+        """(x, y, z, w) of the yaw rotation."""
+        return 0.0, 0.0, math.sin(0.5 * self.yaw), math.cos(0.5 * self.yaw)
+
+
+class WheelOdometry:
+    """Odometry from wheel feedback: the forward kinematics of each interval, on the arc.
+
+    Each interval is integrated from the wheel angle increments when the feedback carries
+    positions (encoders count what really turned), else from the wheel speeds, averaged over
+    the interval (trapezoid). An interval that does not make sense is not integrated: the
+    pose never jumps; `update` says why.
+    """
+
+    STAMP_NOT_INCREASING = 'stamp_not_increasing'
+    FEEDBACK_GAP = 'feedback_gap'
+
+    def __init__(self, kinematics, max_gap=0.5):
+        self.kinematics = kinematics
+        self.max_gap = max_gap
+        self.pose = Odometry()
+        self.slip = 0.0
+        self._t = self._q = self._w = None
+
+    def update(self, t, positions=None, velocities=None):
+        """Take one feedback sample at time t (s). Returns None, or why it was not integrated."""
+        prev_t, prev_q, prev_w = self._t, self._q, self._w
+        if prev_t is not None and t == prev_t:
+            return self.STAMP_NOT_INCREASING  # a repeat: keep the first of the two
+        self._t, self._q, self._w = t, positions, velocities
+        if prev_t is None:
+            return None
+        dt = t - prev_t
+        if dt < 0.0:
+            return self.STAMP_NOT_INCREASING  # a clock that went back: start again from here
+        if dt > self.max_gap:
+            return self.FEEDBACK_GAP
+        fk = self.kinematics.forward
+        if positions is not None and prev_q is not None:
+            dq = [a - b for a, b in zip(positions, prev_q)]
+            w = velocities if velocities is not None else [d / dt for d in dq]
+            displacement = fk(dq)
+        elif velocities is not None:
+            w = velocities
+            w_mean = w if prev_w is None else [(a + b) * 0.5 for a, b in zip(w, prev_w)]
+            displacement = fk(w_mean) * dt
+        else:
+            return None  # nothing to integrate
+        twist = fk(w)
+        self.slip = self.kinematics.slip(w)
+        self.pose.update(displacement, twist)
+        return None

@@ -1,0 +1,40 @@
+# Sourced by scripts/demo, scripts/test, .ci/run and bench/: creates or reuses a virtual
+# environment with ROS 2 Jazzy, numpy, pytest and this package installed, and activates it.
+#   MECANUM_VENV   where the environment lives (default: .venv in the repository)
+# With a ROS 2 Jazzy sourced (ROS_DISTRO=jazzy, e.g. from /opt/ros/jazzy/setup.bash), the
+# environment sees its rclpy and messages; otherwise the Jazzy wheels come from PyPI.
+set -euo pipefail
+repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+if [ "${ROS_DISTRO:-}" = jazzy ]; then
+  venv=${MECANUM_VENV:-$repo/.venv-ros-jazzy}
+  requirements=$repo/scripts/requirements-dev.txt
+  venv_flags=--system-site-packages
+else
+  venv=${MECANUM_VENV:-$repo/.venv}
+  requirements="$repo/scripts/requirements-ros.txt $repo/scripts/requirements-dev.txt"
+  venv_flags=
+fi
+python=${PYTHON:-python3}
+
+# DDS traffic stays on this machine.
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+export PYTHONUNBUFFERED=1
+
+if [ ! -x "$venv/bin/python" ]; then
+  echo "mecanum_base: creating $venv" >&2
+  "$python" -m venv $venv_flags "$venv"
+fi
+stamp=$venv/.requirements.sha
+want=$(cat $requirements | sha256sum | cut -c1-16)
+if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
+  echo "mecanum_base: installing requirements into $venv" >&2
+  "$venv/bin/python" -m pip install -q --upgrade pip >&2
+  # shellcheck disable=SC2086
+  "$venv/bin/python" -m pip install -q $(for r in $requirements; do echo -r "$r"; done) >&2
+  echo "$want" > "$stamp"
+fi
+# The package itself, installed as a user would (a wheel), every time: it is quick.
+"$venv/bin/python" -m pip install -q --no-deps --no-build-isolation --force-reinstall "$repo" >&2
+# shellcheck disable=SC1091
+source "$venv/bin/activate"
+export AMENT_PREFIX_PATH="$VIRTUAL_ENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"

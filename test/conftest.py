@@ -1,0 +1,53 @@
+"""pytest fixtures: one rclpy context per run, a test node per test, node processes."""
+
+import itertools
+import os
+
+import pytest
+
+# Before rclpy starts: DDS stays on loopback, and this run has a domain of its own.
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.setdefault('ROS_DOMAIN_ID', str(os.getpid() % 100 + 1))
+
+_namespaces = itertools.count()
+
+
+@pytest.fixture(scope='session')
+def rclpy_context():
+    """rclpy, initialised once for the whole run."""
+    import rclpy
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+@pytest.fixture
+def test_node(rclpy_context):
+    """A fresh rclpy node of the test process, spinning in a thread."""
+    from harness import TestNode
+    node = TestNode('mecanum_test_%d' % next(_namespaces))
+    yield node
+    node.close()
+
+
+@pytest.fixture
+def namespace(request):
+    """A namespace of this test's own, so that no two tests hear each other."""
+    name = ''.join(c if c.isalnum() else '_' for c in request.node.name)[:40]
+    return '/t%d_%s' % (next(_namespaces), name)
+
+
+@pytest.fixture
+def launch():
+    """launch(executable, namespace=..., params=...) starts an installed node; all stop after."""
+    from harness import NodeProcess
+    started = []
+
+    def start(executable, **kwargs):
+        proc = NodeProcess(executable, **kwargs)
+        started.append(proc)
+        return proc
+
+    yield start
+    for proc in started:
+        proc.stop()
