@@ -1,4 +1,5 @@
-"""ament_python package mecanum_base.
+"""
+ament_python package mecanum_base.
 
 Installed two ways, both giving the ROS layout that `ros2 run` expects:
 - `colcon build` (setup.py install/develop): setup.cfg puts the console scripts in
@@ -11,9 +12,10 @@ Installed two ways, both giving the ROS layout that `ros2 run` expects:
 import os
 import stat
 
-from setuptools import setup
-# setuptools provides distutils (and so install_data) also where Python has dropped it.
-from distutils.command.install_data import install_data  # noqa: I100
+# setuptools first: it provides distutils (and so install_data) where Python has dropped it.
+from setuptools import setup  # noqa: I100
+
+from distutils.command.install_data import install_data  # noqa: I100, I202
 
 package_name = 'mecanum_base'
 executables = {
@@ -22,10 +24,11 @@ executables = {
     'mecanum_demo': 'mecanum_base.demo:main',
 }
 
-LAUNCHER = '''#!/bin/sh
-# Installed by mecanum_base's wheel so that `ros2 run mecanum_base {name}` finds it.
-exec "$(dirname "$0")/../../bin/{name}" "$@"
-'''
+LAUNCHER = (
+    '#!/bin/sh\n'
+    '# Installed by the mecanum_base wheel so that `ros2 run mecanum_base {name}` finds it.\n'
+    'exec "$(dirname "$0")/../../bin/{name}" "$@"\n'
+)
 
 
 class InstallData(install_data):

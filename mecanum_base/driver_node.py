@@ -10,7 +10,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from .kinematics import MecanumKinematics, desaturate
+from .kinematics import desaturate, MecanumKinematics
 from .limits import TwistLimiter
 from .odometry import WheelOdometry
 from .params import DRIVER
@@ -114,7 +114,7 @@ class MecanumDriver(Node):
     # Feedback --------------------------------------------------------------------------
 
     def _wheel_order(self, names):
-        """Indices of our four joints in a JointState's name list, or None (and why)."""
+        """Find our four joints in a JointState's name list: (indices, None) or (None, why)."""
         key = tuple(names)
         found = self._joint_index.get(key)
         if found is None:
@@ -151,8 +151,8 @@ class MecanumDriver(Node):
         reason = self.odometry.update(stamp_to_sec(stamp), positions, velocities)
         self.last_feedback_time = now
         if reason is not None:
-            self.bad(reason, 'wheel_states: %s at t=%.3f' % (reason.replace('_', ' '),
-                                                           stamp_to_sec(stamp)))
+            text = reason.replace('_', ' ')
+            self.bad(reason, 'wheel_states: %s at t=%.3f' % (text, stamp_to_sec(stamp)))
             return
         self._publish_odometry(stamp)
 

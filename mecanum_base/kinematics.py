@@ -1,4 +1,5 @@
-"""Kinematics of the four-Mecanum-wheel O-rectangle base (paper eq. 1-11). Pure numpy.
+"""
+Kinematics of the four-Mecanum-wheel O-rectangle base (paper eq. 1-11). Pure numpy.
 
 Frames. The paper has x to the RIGHT and y FORWARD; ROS (REP 103) has x forward, y left.
 A body twist maps as  paper (vx, vy, w) = ROS (-vy, vx, wz); `ros_to_paper` and
@@ -62,7 +63,8 @@ class MecanumKinematics:
         return self.J @ (vx, vy, wz)
 
     def forward(self, w):
-        """Four wheel speeds (rad/s) -> body twist (vx, vy, wz), ndarray. Paper eq. 8-11.
+        """
+        Four wheel speeds (rad/s) -> body twist (vx, vy, wz), ndarray. Paper eq. 8-11.
 
         The same map takes four wheel angle increments (rad) to the body's displacement.
         """
@@ -70,7 +72,8 @@ class MecanumKinematics:
 
     @staticmethod
     def slip(w):
-        """Component of w along the null direction (1, 1, -1, -1)/2, in rad/s.
+        """
+        Component of w along the null direction (1, 1, -1, -1)/2, in rad/s.
 
         Wheels that roll without slip on a rigid body give zero; anything else is slip or an
         inconsistency between the four measurements.
@@ -79,7 +82,8 @@ class MecanumKinematics:
 
 
 def desaturate(w, max_wheel_speed):
-    """Scale four wheel speeds together so none exceeds max_wheel_speed.
+    """
+    Scale four wheel speeds together so none exceeds max_wheel_speed.
 
     Returns (speeds as ndarray, scale) with scale <= 1; scaling all four by one factor keeps the
     direction of the body's motion (vx : vy : wz) and only slows it down.

@@ -1,4 +1,5 @@
-"""Body velocity and acceleration limits that keep the direction of motion. Pure Python.
+"""
+Body velocity and acceleration limits that keep the direction of motion. Pure Python.
 
 Frame: ROS base_link, twist (vx, vy, wz). A limit of 0 (or less, or inf) is off. When a
 limit bites, the three axes are scaled by one common factor, so the robot slows down along
@@ -26,7 +27,8 @@ class TwistLimiter:
         self.max_acceleration = tuple(max_acceleration)
 
     def limit(self, target, previous, dt):
-        """Twist to command now, given the target, the last commanded twist and dt since it.
+        """
+        Twist to command now, given the target, the last commanded twist and dt since it.
 
         Returns (twist, limited) where limited says whether a limit bit.
         """

@@ -1,4 +1,5 @@
-"""Planar pose integration on SE(2), exact for a constant body twist. Pure Python.
+"""
+Planar pose integration on SE(2), exact for a constant body twist. Pure Python.
 
 Frames: ROS. The pose (x, y, yaw) is that of base_link in odom; a displacement
 (dx, dy, dyaw) is in base_link at the start of the interval.
@@ -13,7 +14,8 @@ def _sinc(t):
 
 
 def se2_exp(ux, uy, theta):
-    """Displacement in the start frame after moving with a constant body twist.
+    """
+    Displacement in the start frame after moving with a constant body twist.
 
     (ux, uy, theta) = twist * dt. This is the SE(2) exponential: the robot follows the arc,
     not the chord, so a constant twist integrates without error whatever dt is. Written
@@ -65,7 +67,8 @@ class Odometry:
 
 
 class WheelOdometry:
-    """Odometry from wheel feedback: the forward kinematics of each interval, on the arc.
+    """
+    Odometry from wheel feedback: the forward kinematics of each interval, on the arc.
 
     Each interval is integrated from the wheel angle increments when the feedback carries
     positions (encoders count what really turned), else from the wheel speeds, averaged over

@@ -1,11 +1,12 @@
-"""The one parameter schema of both nodes: names, defaults, descriptions, ranges, checks.
+"""
+The one parameter schema of both nodes: names, defaults, descriptions, ranges, checks.
 
 Pure Python. config/mecanum_base.yaml holds the same names under `/**`, so one file serves
 both nodes; each node declares the parameters whose `nodes` include it.
 """
 
-import math
 from dataclasses import dataclass, field
+import math
 from typing import Callable, Optional, Tuple
 
 DRIVER = 'driver'
@@ -64,7 +65,7 @@ class Param:
     description: str
     nodes: frozenset
     check: Callable[[object], Optional[str]] = any_value
-    range: Optional[Tuple[float, float]] = field(default=None)  # shown to tools, inclusive
+    bounds: Optional[Tuple[float, float]] = field(default=None)  # shown to tools, inclusive
 
     def validate(self, value):
         """Reason the value is refused, or None."""
@@ -166,7 +167,7 @@ BY_NAME = {p.name: p for p in SCHEMA}
 
 
 def for_node(role):
-    """The parameters a node of this role declares, in schema order."""
+    """List the parameters a node of this role declares, in schema order."""
     return [p for p in SCHEMA if role in p.nodes]
 
 

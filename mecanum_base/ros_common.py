@@ -1,8 +1,8 @@
 """rclpy glue shared by the two nodes: schema parameters, bad-input reports, spinning."""
 
+from collections import Counter
 import math
 import time
-from collections import Counter
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -25,8 +25,8 @@ _READ_ONLY = ('use_stamped_cmd_vel', 'publish_clock')
 
 def _descriptor(spec):
     d = ParameterDescriptor(description=spec.description, read_only=spec.name in _READ_ONLY)
-    if spec.range is not None:
-        lo, hi = spec.range
+    if spec.bounds is not None:
+        lo, hi = spec.bounds
         if isinstance(spec.default, float):
             d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi))]
         elif isinstance(spec.default, int) and not isinstance(spec.default, bool):
@@ -48,7 +48,8 @@ def _as_declared_type(param):
 
 
 def declare_schema(node, role, on_change):
-    """Declare the role's parameters from the schema; returns {name: value}.
+    """
+    Declare the role's parameters from the schema; returns {name: value}.
 
     A value the schema refuses is refused with its reason, at start-up (the default stays,
     and an error says why) and at run time (the last good value stays, and the caller of
@@ -90,7 +91,7 @@ def declare_schema(node, role, on_change):
 
 
 def read_schema(node, specs):
-    """Current values of the given parameters, {name: value}."""
+    """Read the current values of the given parameters, {name: value}."""
     return {s.name: node.get_parameter(s.name).value for s in specs}
 
 
@@ -118,7 +119,7 @@ class BadInput:
 
 
 def diagnostic_status(name, level, message, values):
-    """A DiagnosticStatus with the given {key: value} pairs."""
+    """Build a DiagnosticStatus with the given {key: value} pairs."""
     return DiagnosticStatus(
         level=level, name=name, message=message, hardware_id='mecanum_base',
         values=[KeyValue(key=k, value=('%.6g' % v) if isinstance(v, float) else str(v))
@@ -131,7 +132,8 @@ def stamp_to_sec(stamp):
 
 
 def spin(node):
-    """Spin until shutdown (Ctrl-C, SIGTERM), then clean up.
+    """
+    Spin until shutdown (Ctrl-C, SIGTERM), then clean up.
 
     The EventsExecutor is spun in one-second slices: in this rclpy its untimed spin() holds
     a core at 100 % and does not see SIGINT.
@@ -151,7 +153,7 @@ def spin(node):
 
 
 def main_for(node_class):
-    """A console-script main() that runs one node of node_class."""
+    """Make a console-script main() that runs one node of node_class."""
     def main(args=None):
         rclpy.init(args=args)
         spin(node_class())

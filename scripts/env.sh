@@ -35,6 +35,7 @@ if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
 fi
 # The package itself, installed as a user would (a wheel), every time: it is quick.
 "$venv/bin/python" -m pip install -q --no-deps --no-build-isolation --force-reinstall "$repo" >&2
+rm -rf "$repo/build" "$repo"/*.egg-info  # what the in-tree build leaves behind
 # shellcheck disable=SC1091
 source "$venv/bin/activate"
 export AMENT_PREFIX_PATH="$VIRTUAL_ENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"

@@ -32,14 +32,14 @@ def test_node(rclpy_context):
 
 @pytest.fixture
 def namespace(request):
-    """A namespace of this test's own, so that no two tests hear each other."""
+    """Give this test a namespace of its own, so that no two tests hear each other."""
     name = ''.join(c if c.isalnum() else '_' for c in request.node.name)[:40]
     return '/t%d_%s' % (next(_namespaces), name)
 
 
 @pytest.fixture
 def launch():
-    """launch(executable, namespace=..., params=...) starts an installed node; all stop after."""
+    """Start installed nodes by name, with namespace= and params=; all stop after the test."""
     from harness import NodeProcess
     started = []
 

@@ -1,10 +1,12 @@
-"""Launch-free integration test harness: real node processes, a real test node, real topics.
+"""
+Launch-free integration test harness: real node processes, a real test node, real topics.
 
 The nodes are the installed executables (<prefix>/lib/mecanum_base/<name>, where
 `ros2 run` finds them), started with --ros-args and the installed config; the test talks
 to them from an rclpy node spun in a background thread.
 """
 
+import math
 import os
 import signal
 import subprocess
@@ -25,7 +27,7 @@ CONFIG = os.path.join(SHARE_DIR, 'config', 'mecanum_base.yaml')
 
 
 def ros_env():
-    """The environment every ROS process of a test run gets: this machine only, one domain."""
+    """Return the environment of every ROS process of a test run: this machine, one domain."""
     env = dict(os.environ)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env.setdefault('ROS_DOMAIN_ID', str(os.getpid() % 100 + 1))
@@ -45,10 +47,9 @@ def _param_arg(name, value):
 
 
 def _param_text(v):
-    if isinstance(v, float):
-        return repr(v) if v == v and abs(v) != float('inf') else str(v).replace('inf', '.inf') \
-            .replace('nan', '.nan')
-    return str(v)
+    if isinstance(v, float) and not math.isfinite(v):
+        return {'nan': '.nan', 'inf': '.inf', '-inf': '-.inf'}[str(v)]
+    return repr(v) if isinstance(v, float) else str(v)
 
 
 class NodeProcess:
@@ -117,7 +118,7 @@ class Collector:
 
     @property
     def last(self):
-        """The newest message, or None."""
+        """Return the newest message, or None."""
         with self.cond:
             return self.messages[-1] if self.messages else None
 
@@ -128,7 +129,7 @@ class Collector:
             self.times.clear()
 
     def wait_for(self, predicate=lambda m: True, timeout=10.0):
-        """The first message from now on or already held that satisfies predicate, or None."""
+        """Return the first message held or to come that satisfies predicate, or None."""
         deadline = time.monotonic() + timeout
         seen = 0
         with self.cond:
@@ -179,11 +180,11 @@ class TestNode:
         self.node.destroy_node()
 
     def publisher(self, msg_type, topic, depth=10):
-        """A publisher on topic."""
+        """Create a publisher on topic."""
         return self.node.create_publisher(msg_type, topic, QoSProfile(depth=depth))
 
     def collect(self, msg_type, topic, depth=100):
-        """A Collector subscribed to topic."""
+        """Create a Collector subscribed to topic."""
         c = Collector()
         self.node.create_subscription(msg_type, topic, c, QoSProfile(depth=depth))
         return c
