@@ -2,6 +2,7 @@
 
 from collections import Counter
 import math
+import os
 import time
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -131,14 +132,26 @@ def stamp_to_sec(stamp):
     return stamp.sec + stamp.nanosec * 1e-9
 
 
+def make_executor():
+    """
+    Return the executor the nodes spin in.
+
+    The EventsExecutor unless MECANUM_BASE_EXECUTOR=single (bench/latency.py compares both)
+    or this rclpy has none.
+    """
+    if EventsExecutor is None or os.environ.get('MECANUM_BASE_EXECUTOR') == 'single':
+        return SingleThreadedExecutor()
+    return EventsExecutor()
+
+
 def spin(node):
     """
     Spin until shutdown (Ctrl-C, SIGTERM), then clean up.
 
-    The EventsExecutor is spun in one-second slices: in this rclpy its untimed spin() holds
-    a core at 100 % and does not see SIGINT.
+    The executor is spun in one-second slices: in this rclpy the EventsExecutor's untimed
+    spin() holds a core at 100 % and does not see SIGINT.
     """
-    executor = EventsExecutor() if EventsExecutor is not None else SingleThreadedExecutor()
+    executor = make_executor()
     executor.add_node(node)
     never = Future()
     try:
