@@ -20,13 +20,12 @@ import sys
 import threading
 import time
 
-import numpy as np
-
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(REPO, 'test'))
 
 from geometry_msgs.msg import Twist  # noqa: E402
 from harness import NodeProcess, ros_env, TestNode, wait_until  # noqa: E402
+import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
@@ -250,8 +249,9 @@ def main():
 
 def write(args, rows, cpu_rows):
     """Write the results file the README quotes."""
-    cmd = 'bash bench/run latency.py' + ('' if args.samples == 2000 else
-                                          ' --samples %d' % args.samples)
+    cmd = 'bash bench/run latency.py'
+    if args.samples != 2000:
+        cmd += ' --samples %d' % args.samples
     lines = [
         '# mecanum_driver latency and CPU against a bare rclpy relay',
         '',

@@ -8,11 +8,10 @@ the difference between it and the driver is the driver's own work.
 
 import sys
 
+from mecanum_base.ros_common import spin
 import rclpy
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
-
-from mecanum_base.ros_common import spin
 
 
 class Relay(Node):

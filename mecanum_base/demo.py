@@ -1,0 +1,231 @@
+"""
+mecanum_demo: the driver on the simulated base, driven through the paper's motions.
+
+Starts mecanum_sim (owning the clock, at --speed times real time) and mecanum_driver
+(use_sim_time) as processes of their own, drives them over cmd_vel through forward,
+sideways, rotation about the centre and a combined path, and prints once a simulated
+second the commanded twist, the odometry pose, the true pose and their difference; a
+summary at the end, and with --plot FILE a PNG of odometry against the true path.
+"""
+
+import argparse
+import math
+import os
+import signal
+import subprocess
+import sys
+
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.task import Future
+
+from .ros_common import make_executor
+
+# (name, duration s, ROS-frame twist vx, vy, wz). Paper frame in brackets.
+PATH = (
+    ('forward', 4.0, (0.3, 0.0, 0.0)),             # paper [0, n, 0]
+    ('sideways', 4.0, (0.0, -0.3, 0.0)),           # paper [m, 0, 0]: to the right
+    ('rotation', 4.0, (0.0, 0.0, 0.8)),            # paper [0, 0, p], about the centre
+    ('combined', 6.0, (0.2, 0.15, 0.4)),           # all three at once: an arc
+    ('stop', 1.0, (0.0, 0.0, 0.0)),
+)
+
+
+def _yaw(q):
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def _pose(msg):
+    p = msg.pose.pose
+    return p.position.x, p.position.y, _yaw(p.orientation)
+
+
+def _config_file():
+    """Find the installed config/mecanum_base.yaml (ament index, else this prefix), or None."""
+    prefixes = os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) + [sys.prefix]
+    for prefix in filter(None, prefixes):
+        path = os.path.join(prefix, 'share', 'mecanum_base', 'config', 'mecanum_base.yaml')
+        if os.path.exists(path):
+            return path
+    return None
+
+
+class Demo(Node):
+    """Publish the path on cmd_vel; compare odom with ground_truth once a second."""
+
+    def __init__(self, namespace):
+        super().__init__('mecanum_demo', namespace=namespace,
+                         parameter_overrides=[Parameter('use_sim_time', value=True)])
+        self.cmd_pub = self.create_publisher(Twist, 'cmd_vel', 10)
+        self.odom = self.truth = None
+        self.odom_path, self.true_path = [], []
+        self.distance = 0.0
+        self.max_error = 0.0
+        self.start = None
+        self.done = False
+        self.create_subscription(Odometry, 'odom', self._on_odom, 10)
+        self.create_subscription(Odometry, 'ground_truth', self._on_truth, 10)
+        self.create_timer(0.05, self._drive)
+        self.create_timer(1.0, self._report)
+        print('%6s %-9s %17s | %22s | %22s | %14s' % (
+            't [s]', 'segment', 'cmd vx vy wz', 'odometry x y yaw', 'true x y yaw',
+            'error mm mrad'))
+
+    def _on_odom(self, msg):
+        self.odom = _pose(msg)
+        self.odom_path.append(self.odom[:2])
+
+    def _on_truth(self, msg):
+        pose = _pose(msg)
+        if self.truth is not None:
+            self.distance += math.hypot(pose[0] - self.truth[0], pose[1] - self.truth[1])
+        self.truth = pose
+        self.true_path.append(pose[:2])
+
+    def segment(self):
+        """Find the current segment: (name, twist), or None once the path is done."""
+        if self.start is None:
+            return PATH[0][0], (0.0, 0.0, 0.0)
+        t = (self.get_clock().now() - self.start).nanoseconds * 1e-9
+        for name, duration, twist in PATH:
+            if t < duration:
+                return name, twist
+            t -= duration
+        return None
+
+    def _drive(self):
+        if self.start is None:
+            if self.odom is None or self.truth is None:
+                return  # wait until both nodes are up and talking
+            self.start = self.get_clock().now()
+        seg = self.segment()
+        if seg is None:
+            self.cmd_pub.publish(Twist())
+            self.done = True  # ends spin_until_done(); main prints the summary
+            return
+        msg = Twist()
+        msg.linear.x, msg.linear.y, msg.angular.z = seg[1]
+        self.cmd_pub.publish(msg)
+
+    def error(self):
+        """Position (m) and heading (rad) difference, odometry minus truth."""
+        (x, y, a), (tx, ty, ta) = self.odom, self.truth
+        return math.hypot(x - tx, y - ty), math.remainder(a - ta, 2.0 * math.pi)
+
+    def _report(self):
+        if self.start is None or self.odom is None or self.truth is None:
+            return
+        seg = self.segment()
+        if seg is None:
+            return
+        e, ea = self.error()
+        self.max_error = max(self.max_error, e)
+        t = (self.get_clock().now() - self.start).nanoseconds * 1e-9
+        print('%6.1f %-9s %5.2f %5.2f %5.2f | %7.3f %7.3f %6.3f | %7.3f %7.3f %6.3f | %6.2f %6.2f'
+              % ((t, seg[0]) + tuple(seg[1]) + self.odom + self.truth + (e * 1e3, ea * 1e3)),
+              flush=True)
+
+    def summary(self):
+        """Print how far the robot went and how far odometry is from the truth."""
+        if self.odom is None or self.truth is None:
+            print('no odometry or ground truth received: is the simulated base running?')
+            return
+        e, ea = self.error()
+        self.max_error = max(self.max_error, e)
+        print('\nsummary: travelled %.3f m; final odometry error %.2f mm (%.3f %% of the '
+              'distance), heading %.2f mrad; largest error %.2f mm'
+              % (self.distance, e * 1e3, 100.0 * e / max(self.distance, 1e-9), ea * 1e3,
+                 self.max_error * 1e3))
+
+    def plot(self, path):
+        """Write a PNG of the odometry path against the true path."""
+        try:
+            import matplotlib
+            matplotlib.use('Agg')
+            import matplotlib.pyplot as plt
+        except ImportError:
+            print('--plot needs matplotlib (pip install matplotlib)')
+            return
+        fig, ax = plt.subplots(figsize=(6, 6))
+        for pts, label, style in ((self.true_path, 'true pose (mecanum_sim)', '-'),
+                                  (self.odom_path, 'odometry (mecanum_driver)', '--')):
+            if pts:
+                ax.plot([p[0] for p in pts], [p[1] for p in pts], style, label=label)
+        ax.set_xlabel('x [m] (odom)')
+        ax.set_ylabel('y [m] (odom)')
+        ax.set_aspect('equal')
+        ax.grid(True)
+        ax.legend()
+        ax.set_title('mecanum_base demo: odometry against the true path')
+        fig.savefig(path, dpi=100)
+        print('wrote', path)
+
+
+def _start(module, namespace, params):
+    args = [sys.executable, '-m', 'mecanum_base.' + module, '--ros-args',
+            '-r', '__ns:=' + namespace, '--log-level', 'warn']
+    config = _config_file()
+    if config:
+        args += ['--params-file', config]
+    for name, value in params.items():
+        args += ['-p', '%s:=%s' % (name, value)]
+    return subprocess.Popen(args, stdin=subprocess.DEVNULL)
+
+
+def main(args=None):
+    """Run the demo; Ctrl-C stops it cleanly."""
+    ap = argparse.ArgumentParser(description='mecanum_base demo: driver on the simulated base')
+    ap.add_argument('--speed', type=float, default=1.0,
+                    help='simulated seconds per wall second (default 1)')
+    ap.add_argument('--plot', metavar='FILE.png', help='write odometry vs true path')
+    ap.add_argument('--encoder-ticks', type=int, default=0,
+                    help='simulate encoders of this many ticks per revolution')
+    ap.add_argument('--namespace', default='/mecanum_demo')
+    opts, ros_args = ap.parse_known_args(args)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    ns = opts.namespace
+    procs = [
+        _start('sim_node', ns, {'publish_clock': 'true', 'real_time_factor': opts.speed,
+                                'encoder_ticks_per_rev': opts.encoder_ticks}),
+        _start('driver_node', ns, {'use_sim_time': 'true'}),
+    ]
+    rclpy.init(args=ros_args)
+    demo = Demo(ns)
+    try:
+        spin_until_done(demo)
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in procs:
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    demo.summary()
+    if opts.plot:
+        demo.plot(opts.plot)
+    demo.destroy_node()
+    rclpy.try_shutdown()
+
+
+def spin_until_done(node):
+    """Spin the node until it is done or Ctrl-C is pressed."""
+    executor = make_executor()
+    executor.add_node(node)
+    never = Future()
+    try:
+        while rclpy.ok() and not node.done:
+            executor.spin_until_future_complete(never, timeout_sec=0.2)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.remove_node(node)
+
+
+if __name__ == '__main__':
+    main()
