@@ -1,0 +1,179 @@
+"""
+The simulated base: four ESC speed loops driving the paper's dynamic model. Pure numpy.
+
+Each physics step (1/physics_rate) every ESC samples its wheel's speed, runs a PI law with
+torque saturation and anti-windup, and holds that torque over the step; the model
+M qdd + D_M qd = u (dynamics.py) then moves exactly (zero-order hold). The body's true pose
+is the SE(2) integral of the forward kinematics of each step's wheel angle increments.
+
+While no ESC saturates, ESC and model together are one linear system
+s' = Phi s + Gamma r in s = (q, qd, z) (z the integrators, r the setpoints), so a whole
+feedback period of steps is one precomputed matrix product (the fast path); a period in
+which any torque would saturate is stepped one step at a time (the general path). Both
+give the same result.
+"""
+
+import math
+
+import numpy as np
+
+from .dynamics import mass_matrix, WheelDynamics
+from .kinematics import MecanumKinematics
+from .odometry import Odometry
+from .params import BY_NAME
+
+NAMES = ('wheel_radius', 'half_track_width', 'half_wheelbase', 'mass', 'inertia_z',
+         'wheel_inertia', 'viscous_friction', 'max_wheel_torque', 'esc_kp', 'esc_ki',
+         'physics_rate', 'feedback_rate', 'encoder_ticks_per_rev', 'feedback_noise_std',
+         'noise_seed')
+
+
+class SimulatedBase:
+    """ESCs + dynamics + true pose; parameters by their schema names (defaults from it)."""
+
+    def __init__(self, **params):
+        self.q = np.zeros(4)          # wheel angles [rad]
+        self.qd = np.zeros(4)         # wheel speeds [rad/s]
+        self.z = np.zeros(4)          # ESC integrator states [N m]
+        self.u = np.zeros(4)          # torque held over the last step [N m]
+        self.setpoint = np.zeros(4)   # ESC speed setpoints [rad/s]
+        self.pose = Odometry()        # true pose of base_link in odom, ROS frame
+        self.saturated_steps = 0      # steps in which at least one torque saturated
+        self.steps = 0
+        self._time_base = 0.0
+        self.p = {}
+        self._rng = None
+        self.configure(**params)
+
+    # Parameters ------------------------------------------------------------------------
+
+    def configure(self, **params):
+        """(Re)build the model for new parameters; the state and the pose carry on."""
+        unknown = set(params) - set(NAMES)
+        if unknown:
+            raise TypeError('unknown parameters %s' % sorted(unknown))
+        old_seed = self.p.get('noise_seed')
+        p = self.p = {n: params.get(n, self.p.get(n, BY_NAME[n].default)) for n in NAMES}
+        self._time_base, self.steps = self.time, 0
+        self.kinematics = MecanumKinematics(
+            p['wheel_radius'], p['half_track_width'], p['half_wheelbase'])
+        self.M = mass_matrix(p['mass'], p['inertia_z'], p['wheel_inertia'], p['wheel_radius'],
+                             p['half_track_width'], p['half_wheelbase'])
+        self.dynamics = WheelDynamics(self.M, p['viscous_friction'])
+        self.h = 1.0 / p['physics_rate']
+        self.period_steps = max(1, int(round(p['physics_rate'] / p['feedback_rate'])))
+        self.Ad, self.Bd = self.dynamics.zoh(self.h)
+        self._build_fast_path(self.period_steps)
+        if self._rng is None or p['noise_seed'] != old_seed:
+            self._rng = np.random.default_rng(p['noise_seed'])
+
+    def _build_fast_path(self, n):
+        """
+        Precompute the unsaturated closed loop over n steps as one matrix on (s0, r).
+
+        Per step, with P = kp + ki h:  u = P (r - qd) + z,  z' = z + ki h (r - qd),
+        (q, qd)' = Ad (q, qd) + Bd u. The rows give q after each step (for the pose), the
+        final (qd, z), and the unsaturated torque of each step (to check no step saturates).
+        """
+        h, kp, ki = self.h, self.p['esc_kp'], self.p['esc_ki']
+        P = kp + ki * h
+        K = np.zeros((4, 12))          # u = K s + P r
+        K[:, 4:8] = -P * np.eye(4)
+        K[:, 8:] = np.eye(4)
+        phi = np.zeros((12, 12))
+        phi[:8, :] = self.Ad @ np.hstack([np.eye(8), np.zeros((8, 4))]) + self.Bd @ K
+        phi[8:, 4:8] = -ki * h * np.eye(4)
+        phi[8:, 8:] = np.eye(4)
+        gamma = np.vstack([self.Bd * P, ki * h * np.eye(4)])
+        T = np.hstack([np.eye(12), np.zeros((12, 4))])   # s_j = T @ (s0, r), j = 0
+        q_rows, u_rows = [], []
+        for _ in range(n):
+            u_rows.append(K @ T + np.hstack([np.zeros((4, 12)), P * np.eye(4)]))
+            T = phi @ T + np.hstack([np.zeros((12, 12)), gamma])
+            q_rows.append(T[:4])
+        self._fast_n = n
+        self._fast = np.vstack(q_rows + [T[4:]] + u_rows)   # (4n + 8 + 4n) x 16
+
+    # Stepping --------------------------------------------------------------------------
+
+    @property
+    def time(self):
+        """Return the simulated time since the start [s]."""
+        return self._time_base + self.steps * getattr(self, 'h', 0.0)
+
+    def set_setpoint(self, w):
+        """Command the four ESCs [rad/s], wheel order."""
+        self.setpoint = np.array(w, dtype=float)
+
+    def step(self):
+        """
+        One physics step, general path: PI with saturation and anti-windup, then ZOH.
+
+        Anti-windup by conditional integration: while a torque is saturated and its error
+        would push it further, that integrator holds.
+        """
+        tmax = self.p['max_wheel_torque']
+        e = self.setpoint - self.qd
+        z = self.z + self.p['esc_ki'] * self.h * e
+        v = self.p['esc_kp'] * e + z
+        wind = (np.abs(v) > tmax) & (e * v > 0.0)
+        z = np.where(wind, self.z, z)
+        v = self.p['esc_kp'] * e + z
+        u = np.clip(v, -tmax, tmax)
+        if np.any(np.abs(v) > tmax):
+            self.saturated_steps += 1
+        x = self.Ad @ np.concatenate([self.q, self.qd]) + self.Bd @ u
+        self._move_to(x[:4][None, :])
+        self.qd, self.z, self.u = x[4:], z, u
+        self.steps += 1
+
+    def advance(self, n=None):
+        """Run n physics steps (default one feedback period), on the fast path if possible."""
+        n = self.period_steps if n is None else n
+        if n == self._fast_n:
+            y = self._fast @ np.concatenate([self.q, self.qd, self.z, self.setpoint])
+            v = y[4 * n + 8:].reshape(n, 4)
+            if np.max(np.abs(v)) <= self.p['max_wheel_torque']:
+                self._move_to(y[:4 * n].reshape(n, 4))
+                self.qd, self.z = y[4 * n:4 * n + 4], y[4 * n + 4:4 * n + 8]
+                self.u = v[-1]
+                self.steps += n
+                return
+        for _ in range(n):
+            self.step()
+
+    def _move_to(self, q_next):
+        """Wheel angles after each of len(q_next) steps: integrate the pose, step by step."""
+        dq = np.diff(np.vstack([self.q, q_next]), axis=0)
+        for ux, uy, theta in (dq @ self.kinematics.J_pinv.T).tolist():
+            self.pose.integrate(ux, uy, theta)
+        self.q = q_next[-1].copy()
+
+    # Outputs ---------------------------------------------------------------------------
+
+    @property
+    def twist(self):
+        """Return the true body twist in base_link: forward kinematics of the wheel speeds."""
+        return self.kinematics.forward(self.qd)
+
+    @property
+    def energy(self):
+        """Return the kinetic energy of body and wheels [J]."""
+        return self.dynamics.energy(np.concatenate([self.q, self.qd]))
+
+    def feedback(self):
+        """
+        Return what the wheel encoders report: (positions, velocities, efforts).
+
+        With encoder_ticks_per_rev > 0 positions are rounded to the tick (error <= half a
+        tick); with feedback_noise_std > 0 velocities carry seeded Gaussian noise.
+        """
+        q, qd = self.q, self.qd
+        ticks = self.p['encoder_ticks_per_rev']
+        if ticks > 0:
+            tick = 2.0 * math.pi / ticks
+            q = np.round(q / tick) * tick
+        std = self.p['feedback_noise_std']
+        if std > 0.0:
+            qd = qd + self._rng.normal(0.0, std, 4)
+        return q, qd, self.u
