@@ -93,4 +93,6 @@ def desaturate(w, max_wheel_speed):
     if peak <= max_wheel_speed:
         return w, 1.0
     scale = max_wheel_speed / peak
-    return w * scale, scale
+    # w * (max / peak) can land one ulp above max: clip that ulp, so the bound holds exactly
+    # (the direction changes by at most one ulp).
+    return np.clip(w * scale, -max_wheel_speed, max_wheel_speed), scale

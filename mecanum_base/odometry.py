@@ -85,18 +85,28 @@ class WheelOdometry:
         self.pose = Odometry()
         self.slip = 0.0
         self._t = self._q = self._w = None
+        self._behind = None  # stamp of the last sample that came behind the newest one
 
     def update(self, t, positions=None, velocities=None):
         """Take one feedback sample at time t (s). Returns None, or why it was not integrated."""
         prev_t, prev_q, prev_w = self._t, self._q, self._w
-        if prev_t is not None and t == prev_t:
-            return self.STAMP_NOT_INCREASING  # a repeat: keep the first of the two
+        if prev_t is not None and t <= prev_t:
+            # A repeat or a stale sample (out of order): keep the newer one we have, so no
+            # interval is integrated twice. Two samples in a row behind it, in order, mean
+            # the clock itself went back (a restarted simulation, a bag played again): go
+            # on from the second of them, integrating nothing across the jump.
+            behind, self._behind = self._behind, None
+            if t < prev_t:
+                if behind is not None and t > behind:
+                    self._t, self._q, self._w = t, positions, velocities
+                else:
+                    self._behind = t
+            return self.STAMP_NOT_INCREASING
+        self._behind = None
         self._t, self._q, self._w = t, positions, velocities
         if prev_t is None:
             return None
         dt = t - prev_t
-        if dt < 0.0:
-            return self.STAMP_NOT_INCREASING  # a clock that went back: start again from here
         if dt > self.max_gap:
             return self.FEEDBACK_GAP
         fk = self.kinematics.forward
