@@ -100,7 +100,7 @@ class MecanumSim(Node):
             self.watchdog_trips += 1
 
     def _stamp(self):
-        """Simulated time as a message stamp: /clock's when owning time, else the node's."""
+        """Return the simulated time as a stamp: /clock's when owning time, else the node's."""
         if self.own_time:
             ns = round(self.sim.time * 1e9)
         else:
