@@ -13,7 +13,7 @@ import signal
 import subprocess
 import sys
 
-from harness import ros_env, wait_until
+from harness import ros_env
 import pytest
 
 PKG = 'mecanum_base'
