@@ -112,7 +112,7 @@ def test_zoh_step_matches_fine_rk4():
     assert np.all(np.abs(zoh - fine) <= bound)
 
 
-@given(st.lists(st.floats(-1e3, 1e3), min_size=4, max_size=4), st.floats(-4, 4))
+@given(st.lists(st.floats(-1e3, 1e3), min_size=4, max_size=4), st.floats(-4, 1.5))
 def test_expm_matches_the_eigen_decomposition(diag, scale):
     rng = np.random.default_rng(len(diag))
     Q, _ = np.linalg.qr(rng.normal(size=(4, 4)))

@@ -1,0 +1,194 @@
+"""Integration tests of mecanum_sim alone: a real process, real topics, no launch."""
+
+import math
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from harness import wait_until
+from mecanum_base.dynamics import mass_matrix
+from mecanum_base.kinematics import MecanumKinematics
+from mecanum_base.params import BY_NAME
+from mecanum_base.ros_common import stamp_to_sec
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+D = {name: p.default for name, p in BY_NAME.items()}
+KIN = MecanumKinematics(D['wheel_radius'], D['half_track_width'], D['half_wheelbase'])
+
+
+def stamp(msg):
+    """Return a message's header stamp in seconds."""
+    return stamp_to_sec(msg.header.stamp)
+
+
+def predicted_settling_time(w, band=0.02, horizon=5.0, dt=1e-3):
+    """
+    Last time the continuous linear model's step response leaves the band around w [s].
+
+    The ESC PI loop on the paper's model, unsaturated, from rest:  M qdd = -d qd +
+    kp (w - qd) + z,  zd = ki (w - qd); built here from eq. 15-16 independently of the sim.
+    The band is band * max|w| around each wheel's setpoint.
+    """
+    M = mass_matrix(D['mass'], D['inertia_z'], D['wheel_inertia'], D['wheel_radius'],
+                    D['half_track_width'], D['half_wheelbase'])
+    m_inv, eye = np.linalg.inv(M), np.eye(4)
+    kp, ki, d = D['esc_kp'], D['esc_ki'], D['viscous_friction']
+    A = np.block([[-(d + kp) * m_inv, m_inv], [-ki * eye, 0 * eye]])
+    x_ss = np.concatenate([w, d * np.asarray(w)])  # qd = w, z = d w
+    lam, V = np.linalg.eig(A)
+    c = np.linalg.solve(V, -x_ss)  # x(t) = x_ss + V exp(lam t) c
+    t = np.arange(0.0, horizon, dt)
+    qd = x_ss[:4, None] + (V[:4] @ (np.exp(np.outer(lam, t)) * c[:, None])).real
+    outside = np.any(np.abs(qd - np.asarray(w)[:, None]) > band * np.max(np.abs(w)), axis=0)
+    assert not outside[-1], 'horizon too short'
+    return float(t[np.nonzero(outside)[0][-1] + 1])
+
+
+def _commands(test_node, ns):
+    pub = test_node.publisher(Float64MultiArray, ns + '/wheel_commands')
+    assert test_node.wait_for_subscribers(pub)
+    return pub
+
+
+def _send(pub, w, seconds, rate=50.0):
+    """Stream a command as a driver does, for some wall seconds."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        pub.publish(Float64MultiArray(data=[float(x) for x in w]))
+        time.sleep(1.0 / rate)
+
+
+def _diagnostics(collector, ns, predicate, timeout=10.0):
+    """Values of the first sim diagnostics satisfying predicate, {key: float or str}."""
+    def values(msg):
+        for s in msg.status:
+            if s.name == ns + '/mecanum_sim':
+                return {kv.key: _num(kv.value) for kv in s.values}
+        return None
+
+    found = collector.wait_for(lambda m: (values(m) is not None and predicate(values(m))),
+                               timeout)
+    return None if found is None else values(found)
+
+
+def _num(text):
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def test_wheel_speeds_settle_within_the_predicted_time(launch, test_node, namespace):
+    sim = launch('mecanum_sim', namespace=namespace)
+    states = test_node.collect(JointState, namespace + '/wheel_states', depth=1000)
+    pub = _commands(test_node, namespace)
+    w = KIN.inverse(0.4, 0.2, 0.5)  # every mode of the base moves
+    assert D['esc_kp'] * np.max(np.abs(w)) < D['max_wheel_torque']  # starts unsaturated
+    t_s = predicted_settling_time(w)
+    _send(pub, w, t_s + 0.6)
+    assert sim.alive(), sim.output()
+    msgs = list(states.messages)
+    started = [m for m in msgs if any(e != 0.0 for e in m.effort)]
+    assert started, 'the wheels never got a torque'
+    # The command arrived at most one feedback period before the first torque was reported,
+    # so the response began no later than t0 and is settled for every stamp >= t0 + t_s.
+    # The digital ESC (torque held over a step) lags the continuous loop by about a physics
+    # step; one feedback period covers it.
+    t0 = stamp(started[0])
+    period = 1.0 / D['feedback_rate']
+    late = [m for m in started if stamp(m) >= t0 + t_s + period]
+    early = [m for m in started if stamp(m) <= t0 + t_s / 4]
+    assert len(late) > 0.3 / period
+    band = 0.02 * np.max(np.abs(w))
+    for m in late:
+        assert np.all(np.abs(np.array(m.velocity) - w) <= band), (stamp(m) - t0, m.velocity)
+    assert any(np.any(np.abs(np.array(m.velocity) - w) > band) for m in early)
+    # The linear prediction holds only while no torque saturates.
+    assert max(abs(e) for m in msgs for e in m.effort) < D['max_wheel_torque']
+
+
+def test_ground_truth_twist_is_the_forward_kinematics_of_wheel_states(
+        launch, test_node, namespace):
+    sim = launch('mecanum_sim', namespace=namespace)
+    states = test_node.collect(JointState, namespace + '/wheel_states', depth=1000)
+    truth = test_node.collect(Odometry, namespace + '/ground_truth', depth=1000)
+    pub = _commands(test_node, namespace)
+    _send(pub, KIN.inverse(0.3, -0.2, 0.6), 1.0)
+    assert sim.alive(), sim.output()
+    by_stamp = {stamp(m): m for m in list(states.messages)}
+    pairs = [(by_stamp[stamp(t)], t) for t in list(truth.messages) if stamp(t) in by_stamp]
+    assert len(pairs) > 50
+    moving = 0
+    for js, gt in pairs:
+        assert gt.header.frame_id == 'odom' and gt.child_frame_id == 'base_link'
+        assert list(js.name) == D['wheel_joint_names']
+        vx, vy, wz = KIN.forward(np.array(js.velocity))
+        tw = gt.twist.twist
+        assert (tw.linear.x, tw.linear.y, tw.angular.z) == pytest.approx(
+            (vx, vy, wz), abs=1e-12)
+        moving += abs(vx) > 0.1
+    assert moving > 10
+    # The true pose moved the way the wheels turned: forward, right, counter-clockwise.
+    last = pairs[-1][1].pose.pose
+    assert last.position.x > 0.05 and last.orientation.z > 0.05
+
+
+def test_watchdog_stops_the_wheels(launch, test_node, namespace):
+    timeout = 0.3
+    sim = launch('mecanum_sim', namespace=namespace, params={'command_timeout': timeout})
+    states = test_node.collect(JointState, namespace + '/wheel_states', depth=1000)
+    diags = test_node.collect(DiagnosticArray, '/diagnostics', depth=100)
+    pub = _commands(test_node, namespace)
+    w = np.full(4, 10.0)
+    _send(pub, w, 0.7)
+    assert states.wait_for(lambda m: min(m.velocity) > 5.0, timeout=2.0) is not None
+    # No command since: after the timeout the setpoints are zero and the wheels coast to rest.
+    states.clear()
+    assert states.wait_for(lambda m: max(abs(v) for v in m.velocity) < 0.05, 5.0) is not None
+    values = _diagnostics(diags, namespace, lambda v: v.get('watchdog_trips', 0) >= 1)
+    assert values is not None and values['watchdog_trips'] == 1
+    assert sim.alive(), sim.output()
+
+
+def test_bad_commands_are_counted_and_ignored(launch, test_node, namespace):
+    sim = launch('mecanum_sim', namespace=namespace)
+    states = test_node.collect(JointState, namespace + '/wheel_states', depth=1000)
+    diags = test_node.collect(DiagnosticArray, '/diagnostics', depth=100)
+    pub = _commands(test_node, namespace)
+    w = [5.0, -5.0, 5.0, -5.0]
+    _send(pub, w, 0.5)
+    bad = [[1.0, 2.0, 3.0], [], [1.0] * 5, [math.nan, 0.0, 0.0, 0.0],
+           [0.0, math.inf, 0.0, 0.0], [0.0, 0.0, -math.inf, 0.0]]
+    for data in bad:
+        pub.publish(Float64MultiArray(data=data))
+    _send(pub, w, 0.5)
+    values = _diagnostics(diags, namespace, lambda v: v.get('bad_input_count', 0) >= len(bad))
+    assert values is not None, 'no diagnostics counting the bad commands'
+    assert values['bad_input.command_length'] == 3 and values['bad_input.nan_command'] == 3
+    assert 'warn' in sim.output().lower() or 'ignored' in sim.output()
+    for m in list(states.messages):
+        assert all(math.isfinite(x) for x in list(m.position) + list(m.velocity) + list(m.effort))
+    assert states.last.velocity == pytest.approx(w, rel=0.02)
+    assert sim.alive(), sim.output()
+
+
+def test_parameters_are_refused_with_a_reason(launch, test_node, namespace):
+    sim = launch('mecanum_sim', namespace=namespace, params={'mass': -3.0})
+    node = namespace + '/mecanum_sim'
+    assert wait_until(lambda: test_node.get_parameters(node, ['mass'], timeout=1.0), 15.0)
+    assert test_node.get_parameters(node, ['mass'])['mass'] == D['mass']  # start-up refusal
+    for name, value in (('mass', 0.0), ('physics_rate', -1.0), ('viscous_friction', math.nan),
+                        ('wheel_joint_names', ['a', 'a', 'b', 'c'])):
+        (result,) = test_node.set_parameters(node, {name: value})
+        assert not result.successful and name in result.reason
+    assert test_node.get_parameters(node, ['mass'])['mass'] == D['mass']
+    (result,) = test_node.set_parameters(node, {'mass': 20.0})
+    assert result.successful
+    assert test_node.get_parameters(node, ['mass'])['mass'] == 20.0
+    # It still runs, on the new model.
+    states = test_node.collect(JointState, namespace + '/wheel_states')
+    assert states.wait_count(5, timeout=5.0)
+    assert sim.alive(), sim.output()
