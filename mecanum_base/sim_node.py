@@ -84,7 +84,8 @@ class MecanumSim(Node):
         elapsed = (self.pace_clock.now().nanoseconds - self._anchor_ns) * 1e-9
         target = math.inf if as_fast_as_possible else self._anchor_sim + elapsed * self.rate
         period = sim.period_steps * sim.h
-        while sim.time + period <= target + 1e-9 and time.monotonic() - start < _CHUNK:
+        while (sim.time + period <= target + 1e-9 and time.monotonic() - start < _CHUNK
+               and self.context.ok()):  # Ctrl-C may end the context during the loop
             self._watchdog()
             sim.advance()
             self._publish_feedback()

@@ -1,0 +1,154 @@
+"""
+The driver on the simulated base: cmd_vel in, odom out, compared with ground_truth.
+
+Both are real processes over real topics. The driver stamps odom with the feedback's stamp,
+so each odom message pairs with the ground_truth message of the same stamp exactly.
+"""
+
+import math
+import time
+
+from geometry_msgs.msg import Twist
+from harness import wait_until
+from mecanum_base.odometry import wrap_angle
+from mecanum_base.params import BY_NAME
+from mecanum_base.ros_common import stamp_to_sec
+from nav_msgs.msg import Odometry
+import pytest
+
+D = {name: p.default for name, p in BY_NAME.items()}
+
+# The paper's motions, ROS frame (vx, vy, wz) and sim seconds; each ends with a stop.
+PAPER_MOTIONS = (
+    ((0.3, 0.0, 0.0), 2.0),      # forward, paper [0, n, 0]
+    ((0.0, -0.3, 0.0), 2.0),     # sideways to the right, paper [m, 0, 0]
+    ((0.0, 0.0, 0.8), 2.0),      # rotation about the centre, paper [0, 0, p]
+    ((0.2, 0.15, 0.4), 3.0),     # combined: an arc
+)
+STOP = 0.5
+
+
+def _yaw(msg):
+    q = msg.pose.pose.orientation
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def _xy(msg):
+    p = msg.pose.pose.position
+    return p.x, p.y
+
+
+def _run(launch, test_node, ns, sim_params=None, driver_params=None):
+    """
+    Start the pair, drive the paper's motions; return (odom, truth, wall s, simulated s).
+
+    Each segment lasts its time on the sim's clock (the ground_truth stamps), so a sim that
+    runs faster or slower than the wall makes the run shorter or longer.
+    """
+    launch('mecanum_sim', namespace=ns, params=sim_params or {})
+    launch('mecanum_driver', namespace=ns, params=driver_params or {})
+    odom = test_node.collect(Odometry, ns + '/odom', depth=5000)
+    truth = test_node.collect(Odometry, ns + '/ground_truth', depth=5000)
+    pub = test_node.publisher(Twist, ns + '/cmd_vel')
+    assert test_node.wait_for_subscribers(pub)
+    assert odom.wait_count(3, timeout=15.0), 'the driver publishes no odometry'
+
+    def now():
+        return stamp_to_sec(truth.last.header.stamp)
+
+    wall0, sim0 = time.monotonic(), now()
+    end = sim0
+    for twist, seconds in PAPER_MOTIONS:
+        for twist, duration in ((twist, seconds), ((0.0, 0.0, 0.0), STOP)):
+            msg = Twist()
+            msg.linear.x, msg.linear.y, msg.angular.z = twist
+            end += duration
+            while now() < end:  # a steady stream at 200 Hz wall: any rtf <= 20 keeps it up
+                pub.publish(msg)
+                time.sleep(0.005)
+    wall, simulated = time.monotonic() - wall0, now() - sim0
+    # Under load this process reads behind the others: wait for the odometry of the end.
+    assert wait_until(lambda: stamp_to_sec(odom.last.header.stamp) >= end, 10.0)
+    return odom, truth, wall, simulated
+
+
+def _errors(odom, truth):
+    """
+    Pair odom and ground_truth by stamp: [(distance, rotation, position error, yaw error)].
+
+    distance and rotation are the true path length and total |rotation| up to that stamp,
+    from consecutive ground_truth samples (chords: never more than the true path).
+    """
+    truths = sorted(list(truth.messages), key=lambda m: stamp_to_sec(m.header.stamp))
+    path, s, th, prev = {}, 0.0, 0.0, None
+    for m in truths:
+        if prev is not None:
+            s += math.dist(_xy(prev), _xy(m))
+            th += abs(wrap_angle(_yaw(m) - _yaw(prev)))
+        path[stamp_to_sec(m.header.stamp)] = (s, th, m)
+        prev = m
+    rows = []
+    for o in list(odom.messages):
+        t = stamp_to_sec(o.header.stamp)
+        if t in path:
+            s, th, m = path[t]
+            rows.append((s, th, math.dist(_xy(o), _xy(m)), abs(wrap_angle(_yaw(o) - _yaw(m)))))
+    return rows
+
+
+def _check(rows, position_bound, yaw_bound):
+    assert len(rows) > 100, 'too few odom/ground_truth pairs'
+    s_end, th_end = max(row[0] for row in rows), max(row[1] for row in rows)
+    assert s_end > 1.0 and th_end > 2.0, 'the robot did not drive the path'
+    for s, th, e_pos, e_yaw in rows:
+        assert e_pos <= position_bound(s, th), (s, th, e_pos)
+        assert e_yaw <= yaw_bound(s, th), (s, th, e_yaw)
+
+
+def _within_half_a_percent(s, th):
+    return 0.005 * s + 1e-9
+
+
+def _rotation_within_half_a_percent(s, th):
+    return 0.005 * th + 1e-9
+
+
+def test_odometry_follows_the_true_path(launch, test_node, namespace):
+    odom, truth, _, _ = _run(launch, test_node, namespace)
+    _check(_errors(odom, truth), _within_half_a_percent, _rotation_within_half_a_percent)
+
+
+@pytest.mark.parametrize('ticks', [64])
+def test_odometry_with_encoder_quantization_within_its_resolution(
+        launch, test_node, namespace, ticks):
+    # Positions are rounded to the tick: each wheel is off by at most delta/2, delta = 2 pi /
+    # ticks, at any time (the error does not accumulate: it is in the absolute angle). Through
+    # the forward kinematics that is at most r delta / (2k) in yaw, so the heading the
+    # odometry integrates along is off by at most that and a path of length s gains up to
+    # s r delta / (2k); the translation itself is off by r delta / sqrt(2) at each end and by
+    # that much per radian turned (summation by parts of the rotated increments).
+    r, k = D['wheel_radius'], D['half_track_width'] + D['half_wheelbase']
+    delta = 2.0 * math.pi / ticks
+    yaw_q = r * delta / (2.0 * k)
+    trans_q = r * delta / math.sqrt(2.0)
+    odom, truth, _, _ = _run(launch, test_node, namespace,
+                          sim_params={'encoder_ticks_per_rev': ticks, 'publish_clock': True,
+                                      'real_time_factor': 10.0},
+                          driver_params={'use_sim_time': True})
+    rows = _errors(odom, truth)
+    _check(rows, lambda s, th: _within_half_a_percent(s, th) + yaw_q * s + trans_q * (2 + th),
+           lambda s, th: _rotation_within_half_a_percent(s, th) + yaw_q)
+    assert max(row[3] for row in rows) > 0.01 * yaw_q  # quantization shows
+
+
+def test_sim_time_runs_ten_times_faster(launch, test_node, namespace):
+    rtf = 10.0
+    odom, truth, wall, simulated = _run(
+        launch, test_node, namespace, sim_params={'publish_clock': True, 'real_time_factor': rtf},
+        driver_params={'use_sim_time': True})
+    # The sim owns the clock: its time starts at zero.
+    assert stamp_to_sec(truth.messages[0].header.stamp) < 10.0
+    assert simulated >= sum(d for _, d in PAPER_MOTIONS) + len(PAPER_MOTIONS) * STOP
+    # The wall time is about a tenth of the simulated time (generously: from 1/20 to 1/5).
+    assert 0.05 * simulated <= wall <= 0.2 * simulated, (wall, simulated)
+    _check(_errors(odom, truth), _within_half_a_percent, _rotation_within_half_a_percent)
