@@ -108,9 +108,9 @@ def main():
     fast, general, rk4, gap = pure_model(args.seconds)
     print('pure model: fast path %.0f steps/s (%.0fx real time at 1 kHz), general path %.0f '
           '(%.0fx), plain RK4 %.0f (%.0fx); fast/RK4 %.1fx, general/RK4 %.1fx; '
-          'RK4 vs exact |dqd| %.2e rad/s at 0.2 s' % (fast, fast / 1e3, general, general / 1e3, rk4,
-                                              rk4 / 1e3, fast / rk4, general / rk4, gap),
-          flush=True)
+          'RK4 vs exact |dqd| %.2e rad/s at 0.2 s'
+          % (fast, fast / 1e3, general, general / 1e3, rk4, rk4 / 1e3, fast / rk4,
+             general / rk4, gap), flush=True)
     rclpy.init()
     test = TestNode('bench_sim')
     try:

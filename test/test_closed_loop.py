@@ -79,7 +79,7 @@ def _errors(odom, truth):
     distance and rotation are the true path length and total |rotation| up to that stamp,
     from consecutive ground_truth samples (chords: never more than the true path).
     """
-    truths = sorted(list(truth.messages), key=lambda m: stamp_to_sec(m.header.stamp))
+    truths = sorted(truth.messages, key=lambda m: stamp_to_sec(m.header.stamp))
     path, s, th, prev = {}, 0.0, 0.0, None
     for m in truths:
         if prev is not None:
@@ -131,10 +131,10 @@ def test_odometry_with_encoder_quantization_within_its_resolution(
     delta = 2.0 * math.pi / ticks
     yaw_q = r * delta / (2.0 * k)
     trans_q = r * delta / math.sqrt(2.0)
-    odom, truth, _, _ = _run(launch, test_node, namespace,
-                          sim_params={'encoder_ticks_per_rev': ticks, 'publish_clock': True,
-                                      'real_time_factor': 10.0},
-                          driver_params={'use_sim_time': True})
+    odom, truth, _, _ = _run(
+        launch, test_node, namespace, driver_params={'use_sim_time': True},
+        sim_params={'encoder_ticks_per_rev': ticks, 'publish_clock': True,
+                    'real_time_factor': 10.0})
     rows = _errors(odom, truth)
     _check(rows, lambda s, th: _within_half_a_percent(s, th) + yaw_q * s + trans_q * (2 + th),
            lambda s, th: _rotation_within_half_a_percent(s, th) + yaw_q)

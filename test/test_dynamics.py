@@ -69,10 +69,16 @@ def test_null_direction_carries_only_wheel_inertia_and_does_not_move_the_body(g)
     # A torque along n spins the wheels and leaves the body at rest.
     sim = SimulatedBase(**g, max_wheel_torque=1e6)
     sim.set_setpoint(5.0 * n)
-    sim.advance(500)
+    steps = 500
+    sim.advance(steps)
     assert abs(sim.kinematics.slip(sim.qd)) > 1.0
-    assert np.allclose(sim.twist, 0.0, atol=1e-12)
-    assert math.hypot(sim.pose.x, sim.pose.y) < 1e-12 and abs(sim.pose.yaw) < 1e-12
+    # Exactly zero but for rounding: each step's product leaks ~eps cond(M) of the null
+    # speed into the body modes, through J+ (gain r/k at most).
+    leak = steps * EPS * np.linalg.cond(M) * g['wheel_radius'] / min(
+        g['half_track_width'] + g['half_wheelbase'], 1.0) * np.max(np.abs(sim.qd))
+    assert np.all(np.abs(sim.twist) <= leak)
+    T = steps * sim.h
+    assert math.hypot(sim.pose.x, sim.pose.y) <= leak * T and abs(sim.pose.yaw) <= leak * T
 
 
 def _defaults():
