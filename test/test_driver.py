@@ -1,0 +1,616 @@
+"""
+Integration tests of mecanum_driver: the installed executable, real topics, no launch.
+
+The test node plays the robot: it sends cmd_vel and reads wheel_commands, and it plays the
+wheel feedback (JointState, stamped by the test, positions and velocities consistent with a
+chosen body twist) and reads odom. The odometry integrates each interval exactly for a
+constant twist, so it must match the closed form to floating-point rounding: a few ulps per
+feedback interval.
+"""
+
+import math
+import random
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Twist, TwistStamped
+from harness import NodeProcess, TestNode, wait_until
+from mecanum_base.kinematics import MecanumKinematics, NULL_DIRECTION
+from mecanum_base.params import BY_NAME
+from mecanum_base.ros_common import stamp_to_sec
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+from test_odometry import angle_diff, closed_form
+
+D = {name: p.default for name, p in BY_NAME.items()}
+KIN = MecanumKinematics(D['wheel_radius'], D['half_track_width'], D['half_wheelbase'])
+R, K = D['wheel_radius'], D['half_track_width'] + D['half_wheelbase']
+JOINTS = list(D['wheel_joint_names'])
+EPS = np.finfo(float).eps
+PERIOD = 1.0 / D['command_rate']
+NS_PER_S = 10 ** 9
+T0_NS = 1 * NS_PER_S  # feedback timeline starts at t = 1 s: its float stamps lose nothing
+
+
+# Helpers ---------------------------------------------------------------------------------
+
+class Driver:
+    """One mecanum_driver process and the test node's ends of its topics."""
+
+    def __init__(self, node, namespace, params=None, stamped=False, start=None):
+        self.node, self.ns = node, namespace
+        self.proc = (start or NodeProcess)('mecanum_driver', namespace=namespace,
+                                           params=params or {})
+        self.stamped = stamped
+        self.cmd = node.publisher(TwistStamped if stamped else Twist, namespace + '/cmd_vel')
+        self.js = node.publisher(JointState, namespace + '/wheel_states', depth=1000)
+        self.wheels = node.collect(Float64MultiArray, namespace + '/wheel_commands', 1000)
+        self.odom = node.collect(Odometry, namespace + '/odom', 1000)
+        self.name = namespace + '/mecanum_driver'
+        assert node.wait_for_subscribers(self.cmd), self.proc.output()
+        assert node.wait_for_subscribers(self.js), self.proc.output()
+        assert node.wait_for_publishers(namespace + '/odom'), self.proc.output()
+        assert node.wait_for_publishers(namespace + '/wheel_commands'), self.proc.output()
+        assert wait_until(lambda: all(s.get_publisher_count() >= 1 for s in self._subs())), \
+            self.proc.output()
+        # Spinning: the node answers a service (until then what we send would pile up in its
+        # subscriptions' queues, and the oldest would be dropped).
+        assert node.get_parameters(self.name, ['wheel_radius']) is not None, self.proc.output()
+
+    def _subs(self):
+        topics = {self.ns + '/odom', self.ns + '/wheel_commands'}
+        return [s for s in self.node.node.subscriptions if s.topic_name in topics]
+
+    def send(self, vx, vy, wz):
+        """Publish one cmd_vel."""
+        t = Twist()
+        t.linear.x, t.linear.y, t.angular.z = float(vx), float(vy), float(wz)
+        if self.stamped:
+            msg = TwistStamped(twist=t)
+            msg.header.stamp = self.node.node.get_clock().now().to_msg()
+            self.cmd.publish(msg)
+        else:
+            self.cmd.publish(t)
+
+    def wait_wheels(self, expected, timeout=3.0, tol=None):
+        """Return the first wheel_commands equal to expected (to a few ulps), or None."""
+        expected = np.asarray(expected, float)
+        tol = 16 * EPS * max(1.0, np.max(np.abs(expected))) if tol is None else tol
+        return self.wheels.wait_for(
+            lambda m: np.allclose(m.data, expected, rtol=0, atol=tol), timeout)
+
+    def feedback(self, t_ns, q=None, w=None, order=None, names=None):
+        """Publish one JointState at t_ns (ns), joints in the given order (default ours)."""
+        names = list(names or JOINTS)
+        order = list(order or range(len(names)))
+        msg = JointState(name=[names[i] for i in order])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, NS_PER_S)
+        if q is not None:
+            msg.position = [float(q[i]) for i in order]
+        if w is not None:
+            msg.velocity = [float(w[i]) for i in order]
+        self.js.publish(msg)
+        return msg
+
+    def odom_at(self, t_ns, timeout=5.0):
+        """Return the odom message stamped t_ns, or None."""
+        sec, nsec = divmod(t_ns, NS_PER_S)
+        return self.odom.wait_for(
+            lambda m: (m.header.stamp.sec, m.header.stamp.nanosec) == (sec, nsec), timeout)
+
+    def stop(self):
+        """SIGINT the process; returns its exit code."""
+        return self.proc.stop()
+
+
+def play(driver, twist, n, dt_ns=10_000_000, t0_ns=T0_NS, positions=True, velocities=True,
+         slip=0.0, shuffle=None, q0=None, pace=0.001, sync=True):
+    """
+    Play n intervals of feedback of a constant body twist; returns the stamps (ns).
+
+    The stamps run faster than the wall clock. With sync, every fifth message waits for its
+    odom, so the driver's subscription queue (depth 10) never overflows: a dropped run of
+    messages would look like a feedback gap, which is not integrated.
+    """
+    w = KIN.inverse(*twist) + slip * NULL_DIRECTION
+    q0 = np.zeros(4) if q0 is None else np.asarray(q0, float)
+    stamps = []
+    for i in range(n + 1):
+        t_ns = t0_ns + i * dt_ns
+        order = list(range(4))
+        if shuffle is not None:
+            shuffle.shuffle(order)
+        q = q0 + w * ((t_ns - t0_ns) / NS_PER_S)
+        driver.feedback(t_ns, q if positions else None, w if velocities else None, order)
+        stamps.append(t_ns)
+        if sync and (i % 5 == 0 or i == n):
+            assert driver.odom_at(t_ns) is not None, driver.proc.output()
+        time.sleep(pace)
+    return stamps
+
+
+def pose(msg):
+    """(x, y, yaw) of an Odometry message."""
+    p, q = msg.pose.pose.position, msg.pose.pose.orientation
+    return p.x, p.y, 2.0 * math.atan2(q.z, q.w)
+
+
+def assert_pose(msg, expected, n, size):
+    """Assert the message's pose is the expected one, to the rounding of n intervals."""
+    tol = 16 * EPS * n * max(1.0, size)
+    x, y, yaw = pose(msg)
+    assert abs(x - expected[0]) <= tol, (x, expected)
+    assert abs(y - expected[1]) <= tol, (y, expected)
+    assert abs(angle_diff(yaw, expected[2])) <= tol, (yaw, expected)
+
+
+def diagnostics(collector, name, predicate=lambda v: True, timeout=5.0):
+    """Return the values of the named node's first status satisfying predicate, or None."""
+    def values(msg):
+        for s in msg.status:
+            if s.name == name:
+                out = {kv.key: _num(kv.value) for kv in s.values}
+                out['_level'], out['_message'] = s.level, s.message
+                return out
+        return None
+
+    found = collector.wait_for(lambda m: values(m) is not None and predicate(values(m)),
+                               timeout)
+    return None if found is None else values(found)
+
+
+def _num(text):
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def finite(messages):
+    """Whether every number in these wheel_commands / odom messages is finite."""
+    for m in messages:
+        if isinstance(m, Float64MultiArray):
+            values = list(m.data)
+        else:
+            values = list(pose(m)) + [m.twist.twist.linear.x, m.twist.twist.linear.y,
+                                      m.twist.twist.angular.z]
+        if not all(math.isfinite(v) for v in values):
+            return False
+    return True
+
+
+# Fixtures --------------------------------------------------------------------------------
+
+@pytest.fixture(scope='module')
+def node(rclpy_context):
+    """One test node for the module."""
+    n = TestNode('driver_test')
+    yield n
+    n.close()
+
+
+@pytest.fixture(scope='module')
+def diag(node):
+    """Everything on /diagnostics."""
+    return node.collect(DiagnosticArray, '/diagnostics', 1000)
+
+
+@pytest.fixture(scope='module')
+def shared(node):
+    """Start a driver with the installed config, shared by tests that only command it."""
+    d = Driver(node, '/drv_shared')
+    yield d
+    assert d.stop() == 0
+
+
+@pytest.fixture
+def driver(node, namespace, launch):
+    """Start drivers of this test's own, with the given parameters."""
+    def start(stamped=False, **params):
+        return Driver(node, namespace, params, stamped=stamped, start=launch)
+    return start
+
+
+# Commands --------------------------------------------------------------------------------
+
+@pytest.mark.parametrize('paper, r_times_w', [
+    ((0.5, 0.0, 0.0), [-0.5, 0.5, -0.5, 0.5]),          # paper [m,0,0] -> [-m,m,-m,m]
+    ((0.0, 0.4, 0.0), [0.4, 0.4, 0.4, 0.4]),            # paper [0,n,0] -> [n,n,n,n]
+    ((0.0, 0.0, 1.2), [1.2 * K, -1.2 * K, -1.2 * K, 1.2 * K]),  # rotation p -> [pk,-pk,-pk,pk]
+])
+def test_worked_examples_through_cmd_vel(shared, paper, r_times_w):
+    vx_p, vy_p, w = paper
+    shared.send(vy_p, -vx_p, w)  # paper (vx, vy, w) = ROS (-vy, vx, wz)
+    m = shared.wait_wheels(np.array(r_times_w) / R)
+    assert m is not None, (shared.wheels.last, shared.proc.output())
+    assert len(m.data) == 4
+
+
+def test_desaturation_keeps_direction(shared, diag):
+    before = diagnostics(diag, shared.name)
+    cmd = np.array([2.0, 1.0, 3.0])
+    w = KIN.inverse(*cmd)
+    assert np.max(np.abs(w)) > D['max_wheel_speed']
+    shared.send(*cmd)
+    m = shared.wait_wheels(w * D['max_wheel_speed'] / np.max(np.abs(w)))
+    assert m is not None, shared.wheels.last
+    assert np.max(np.abs(m.data)) <= D['max_wheel_speed']
+    v = KIN.forward(np.asarray(m.data))
+    assert v @ cmd / (np.linalg.norm(v) * np.linalg.norm(cmd)) == pytest.approx(1.0, abs=1e-12)
+    after = diagnostics(diag, shared.name,
+                        lambda v: v['saturation_count'] > before['saturation_count'])
+    assert after is not None
+
+
+def test_steady_stream_at_command_rate(shared):
+    shared.send(0.1, 0.0, 0.0)
+    assert shared.wait_wheels(KIN.inverse(0.1, 0.0, 0.0)) is not None
+    shared.wheels.clear()
+    time.sleep(2.0)
+    times = list(shared.wheels.times)
+    # 2 s at 50 Hz; a loaded machine delays single ticks but the timer does not drift
+    assert 0.9 * 2.0 / PERIOD <= len(times) <= 1.1 * 2.0 / PERIOD + 1
+    assert np.median(np.diff(times)) == pytest.approx(PERIOD, rel=0.15)
+
+
+def test_timeout_commands_zero(shared):
+    w = KIN.inverse(0.2, 0.1, 0.0)
+    sent = time.monotonic()
+    shared.send(0.2, 0.1, 0.0)
+    assert shared.wait_wheels(w) is not None
+    shared.wheels.clear()
+    zero = shared.wait_wheels(np.zeros(4), timeout=3.0)
+    assert zero is not None
+    with shared.wheels.cond:
+        i = next(i for i, m in enumerate(shared.wheels.messages) if not any(m.data))
+        t_zero = shared.wheels.times[i]
+        earlier = shared.wheels.messages[:i]
+    # zeros from the first tick after the timeout on; the command until then
+    timeout = D['cmd_vel_timeout']
+    assert timeout <= t_zero - sent <= timeout + PERIOD + 0.1
+    assert all(np.allclose(m.data, w, rtol=0, atol=1e-12) for m in earlier)
+    assert len(earlier) >= 0.8 * timeout / PERIOD - 2
+
+
+def test_timeout_zero_disables(driver):
+    d = driver(cmd_vel_timeout=0.0)
+    w = KIN.inverse(0.2, 0.0, 0.3)
+    d.send(0.2, 0.0, 0.3)
+    assert d.wait_wheels(w) is not None
+    time.sleep(3 * D['cmd_vel_timeout'])
+    d.wheels.clear()
+    assert d.wheels.wait_count(5, timeout=2.0)
+    assert all(np.allclose(m.data, w, rtol=0, atol=1e-12) for m in d.wheels.messages)
+
+
+def test_no_command_yet_streams_zeros(driver):
+    d = driver()
+    assert d.wheels.wait_count(5, timeout=3.0)
+    assert all(not any(m.data) for m in d.wheels.messages)
+
+
+def test_publishes_at_once_on_each_command(driver):
+    d = driver(command_rate=0.2)  # a tick every 5 s: what comes between is the immediate path
+    d.wheels.clear()
+    start = time.monotonic()
+    for i in range(1, 6):
+        v = (0.05 * i, 0.0, 0.0)
+        t = time.monotonic()
+        d.send(*v)
+        m = d.wait_wheels(KIN.inverse(*v), timeout=1.0)
+        assert m is not None
+        with d.wheels.cond:
+            arrived = d.wheels.times[d.wheels.messages.index(m)]
+        assert arrived - t < 0.1
+        time.sleep(0.05)
+    elapsed = time.monotonic() - start
+    assert len(d.wheels) <= 5 + math.ceil(elapsed / 5.0)
+
+
+def test_body_velocity_limits_scale_all_axes(driver):
+    d = driver(**{'linear.x.max_velocity': 0.2, 'linear.y.max_velocity': 0.1,
+                  'angular.z.max_velocity': 1.0})
+    d.send(0.4, 0.4, 0.4)  # y bites: all three scaled by 1/4
+    assert d.wait_wheels(KIN.inverse(0.1, 0.1, 0.1), tol=1e-12) is not None, d.wheels.last
+    d.send(0.1, -0.05, 4.0)  # wz bites: by 1/4
+    assert d.wait_wheels(KIN.inverse(0.025, -0.0125, 1.0), tol=1e-12) is not None
+    d.send(0.15, 0.05, 0.5)  # within every limit: as asked
+    assert d.wait_wheels(KIN.inverse(0.15, 0.05, 0.5)) is not None
+
+
+def test_body_acceleration_limit_ramps(driver, node):
+    accel = 1.0
+    d = driver(**{'linear.x.max_acceleration': accel})
+    target = np.array([0.3, 0.15, 0.0])
+    d.wheels.clear()
+    sent = time.monotonic()
+    d.send(*target)
+    reached = d.wait_wheels(KIN.inverse(*target), timeout=3.0, tol=1e-12)
+    assert reached is not None
+    with d.wheels.cond:
+        msgs = list(d.wheels.messages[:d.wheels.messages.index(reached) + 1])
+        t_reached = d.wheels.times[len(msgs) - 1]
+    twists = [KIN.forward(np.asarray(m.data)) for m in msgs]
+    for v in twists:  # on the way, always the direction asked for
+        assert abs(v[0] * target[1] - v[1] * target[0]) <= 1e-12 and abs(v[2]) <= 1e-12
+        assert -1e-12 <= v[0] <= target[0] + 1e-12
+    assert all(b[0] >= a[0] - 1e-12 for a, b in zip(twists, twists[1:]))
+    # the ramp takes vx / a; it may start up to one tick early (the time since the last
+    # tick counts) and end up to a tick late, plus the delivery
+    ramp = target[0] / accel
+    assert ramp - PERIOD - 0.01 <= t_reached - sent <= ramp + PERIOD + 0.1
+    # and down again after the timeout: a ramp, not a step
+    d.wheels.clear()
+    stopped = d.wait_wheels(np.zeros(4), timeout=3.0)
+    assert stopped is not None
+    with d.wheels.cond:
+        down = [KIN.forward(np.asarray(m.data))[0] for m in d.wheels.messages]
+    between = [vx for vx in down if 1e-12 < vx < target[0] - 1e-12]
+    assert len(between) >= 0.8 * ramp / PERIOD - 1, down
+    assert between == sorted(between, reverse=True)
+
+
+def test_twist_stamped(driver, node):
+    d = driver(stamped=True, use_stamped_cmd_vel=True)
+    types = dict(node.node.get_topic_names_and_types())
+    assert types[d.ns + '/cmd_vel'] == ['geometry_msgs/msg/TwistStamped']
+    d.send(0.1, -0.2, 0.3)
+    assert d.wait_wheels(KIN.inverse(0.1, -0.2, 0.3)) is not None, d.proc.output()
+
+
+def test_two_namespaces_do_not_hear_each_other(shared, driver):
+    other = driver()
+    other.wheels.clear()
+    shared.send(0.25, 0.0, 0.0)
+    assert shared.wait_wheels(KIN.inverse(0.25, 0.0, 0.0)) is not None
+    play(shared, (0.1, 0.0, 0.0), 5, t0_ns=500 * NS_PER_S)
+    assert shared.odom_at(500 * NS_PER_S + 5 * 10_000_000) is not None
+    assert other.wheels.wait_count(10, timeout=3.0)
+    assert all(not any(m.data) for m in other.wheels.messages)
+    assert len(other.odom) == 0
+
+
+# Odometry --------------------------------------------------------------------------------
+
+@pytest.mark.parametrize('positions, velocities', [(True, True), (False, True), (True, False)])
+def test_odometry_against_the_closed_form(driver, positions, velocities):
+    d = driver()
+    twist = (0.4, -0.2, 0.7)
+    n = 300  # 3 s of feedback at 100 Hz
+    stamps = play(d, twist, n, positions=positions, velocities=velocities,
+                  shuffle=random.Random(n))
+    m = d.odom_at(stamps[-1])
+    assert m is not None, d.proc.output()
+    expected = closed_form(*twist, (stamps[-1] - stamps[0]) / NS_PER_S)
+    assert_pose(m, expected, n, 3.0)
+    tw = m.twist.twist
+    assert (tw.linear.x, tw.linear.y, tw.angular.z) == pytest.approx(twist, abs=1e-12)
+    # every message on the same circle, in order, and nothing but finite numbers
+    assert finite(d.odom.messages)
+    assert [stamp_to_sec(o.header.stamp) for o in d.odom.messages] == sorted(
+        stamp_to_sec(o.header.stamp) for o in d.odom.messages)
+
+
+def test_odometry_message_fields_and_reset(driver, node):
+    d = driver()
+    twist = (0.2, 0.1, -0.5)
+    stamps = play(d, twist, 50)
+    m = d.odom_at(stamps[-1])
+    assert m is not None
+    assert m.header.frame_id == 'odom' and m.child_frame_id == 'base_link'
+    cov_p, cov_t = np.zeros(36), np.zeros(36)
+    cov_p[::7] = D['pose_covariance_diagonal']
+    cov_t[::7] = D['twist_covariance_diagonal']
+    np.testing.assert_array_equal(m.pose.covariance, cov_p)
+    np.testing.assert_array_equal(m.twist.covariance, cov_t)
+    q = m.pose.pose.orientation
+    assert q.x == 0.0 and q.y == 0.0 and q.z * q.z + q.w * q.w == pytest.approx(1.0, abs=4 * EPS)
+    assert m.pose.pose.position.z == 0.0
+    assert_pose(m, closed_form(*twist, 0.5), 50, 1.0)
+    # reset: the pose goes back to zero and integrates on from there
+    r = node.call(Trigger, d.ns + '/reset_odometry', Trigger.Request())
+    assert r is not None and r.success, r
+    t_ns = stamps[-1] + 10_000_000
+    w = KIN.inverse(*twist)
+    d.feedback(t_ns, w * ((t_ns - T0_NS) / NS_PER_S), w)
+    m = d.odom_at(t_ns)
+    assert m is not None
+    assert_pose(m, closed_form(*twist, 0.01), 1, 1.0)
+
+
+def test_open_loop_integrates_the_command(driver, node):
+    d = driver(open_loop=True)
+    twist = (0.3, 0.1, 0.5)
+    for _ in range(6):  # keep the command alive for a second (timeout 0.5 s)
+        d.send(*twist)
+        time.sleep(0.2)
+    # feedback is not listened to in open loop
+    play(d, (1.0, 0.0, 0.0), 3, t0_ns=700 * NS_PER_S, sync=False)
+    d.send(*twist)
+    time.sleep(0.1)
+    with d.odom.cond:
+        msgs = list(d.odom.messages)
+    moving = [m for m in msgs
+              if (m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z)
+              == pytest.approx(twist, abs=1e-12)]
+    assert len(moving) >= 20, len(msgs)
+    # between any two of them, the pose moved by the closed form of the time between stamps
+    first, last = moving[0], moving[-1]
+    ns = ((last.header.stamp.sec - first.header.stamp.sec) * NS_PER_S
+          + last.header.stamp.nanosec - first.header.stamp.nanosec)
+    expected = closed_form(*twist, ns / NS_PER_S, *pose(first))
+    assert_pose(last, expected, len(moving), 1.0)
+    assert all(m.header.frame_id == 'odom' for m in msgs)
+    assert not any(pose(m)[0] > 0.5 for m in msgs)  # the feedback's 1 m/s never counted
+
+
+# Diagnostics -----------------------------------------------------------------------------
+
+def test_diagnostics_content(driver, diag):
+    d = driver()
+    status = diagnostics(diag, d.name)
+    assert status is not None
+    for key in ('command_age', 'feedback_age', 'slip_residual', 'saturation_count',
+                'bad_input_count'):
+        assert key in status, status
+    assert status['command_age'] == -1.0 and status['feedback_age'] == -1.0
+    assert status['_level'] == DiagnosticStatus.WARN  # no feedback yet
+    d.send(0.1, 0.0, 0.0)
+    d.send(3.0, 0.0, 0.0)  # saturates
+    play(d, (0.1, 0.0, 0.2), 20, slip=0.25)
+    status = diagnostics(diag, d.name, lambda v: v['feedback_age'] >= 0.0 and v[
+        'command_age'] >= 0.0 and v['saturation_count'] >= 1)
+    assert status is not None
+    assert 0.0 <= status['command_age'] <= 1.5
+    assert 0.0 <= status['feedback_age'] <= 1.5
+    assert status['slip_residual'] == pytest.approx(0.25, rel=1e-5)  # printed to 6 digits
+    assert status['saturation_count'] >= 1
+    assert status['bad_input_count'] == 0
+    # no feedback for longer than feedback_timeout: said so
+    time.sleep(D['feedback_timeout'])
+    status = diagnostics(diag, d.name, lambda v: v['feedback_age'] > D['feedback_timeout'])
+    assert status is not None and status['_level'] == DiagnosticStatus.WARN
+
+
+# Parameters ------------------------------------------------------------------------------
+
+def test_parameters_refused_at_start_up(driver, node):
+    d = driver(wheel_radius=0.0, wheel_joint_names=['a', 'a', 'b', 'c'],
+               max_wheel_speed=math.nan, command_rate=-5.0)
+    got = node.get_parameters(d.name, ['wheel_radius', 'wheel_joint_names',
+                                       'max_wheel_speed', 'command_rate'])
+    assert got == {'wheel_radius': D['wheel_radius'], 'wheel_joint_names': JOINTS,
+                   'max_wheel_speed': D['max_wheel_speed'],
+                   'command_rate': D['command_rate']}
+    out = d.proc.output()
+    for name in ('wheel_radius', 'wheel_joint_names', 'max_wheel_speed', 'command_rate'):
+        assert name in out, out
+    assert 'must be' in out  # the schema's reason
+    d.send(0.5, 0.0, 0.0)  # and it runs, on the defaults
+    assert d.wait_wheels(KIN.inverse(0.5, 0.0, 0.0)) is not None
+
+
+def test_parameters_refused_at_run_time(driver, node):
+    d = driver()
+    bad = [('wheel_radius', 0.0), ('wheel_radius', -1.0), ('wheel_radius', math.nan),
+           ('wheel_radius', 'big'), ('wheel_joint_names', ['a', 'b', 'a', 'c']),
+           ('wheel_joint_names', ['a', 'b', 'c']), ('max_wheel_speed', math.inf),
+           ('cmd_vel_timeout', -1.0), ('pose_covariance_diagonal', [1.0] * 5),
+           ('odom_frame_id', ''), ('use_stamped_cmd_vel', True)]
+    for name, value in bad:
+        results = node.set_parameters(d.name, {name: value})
+        assert results is not None and len(results) == 1
+        assert not results[0].successful, (name, value)
+        assert results[0].reason, (name, value)
+    assert 'must be' in node.set_parameters(d.name, {'wheel_radius': 0.0})[0].reason
+    got = node.get_parameters(d.name, [n for n, _ in bad])
+    for name, _ in bad:
+        assert got[name] == D[name], name
+    # the last good value is what the driver uses
+    d.send(0.5, 0.0, 0.0)
+    assert d.wait_wheels(KIN.inverse(0.5, 0.0, 0.0)) is not None
+    # a good value is taken, and used at once
+    results = node.set_parameters(d.name, {'wheel_radius': 0.1})
+    assert results[0].successful, results[0].reason
+    d.send(0.5, 0.0, 0.0)
+    assert d.wait_wheels(MecanumKinematics(0.1, D['half_track_width'], D['half_wheelbase'])
+                         .inverse(0.5, 0.0, 0.0)) is not None
+    results = node.set_parameters(d.name, {'wheel_radius': 1})  # an integer for a double
+    assert results[0].successful, results[0].reason
+    assert node.get_parameters(d.name, ['wheel_radius']) == {'wheel_radius': 1.0}
+    assert d.proc.alive()
+
+
+# Bad input -------------------------------------------------------------------------------
+
+def test_every_bad_input_counted_no_crash_no_nan_no_jump(driver, diag):
+    d = driver()
+    twist = (0.3, 0.2, 0.6)
+    w = KIN.inverse(*twist)
+    dt_ns = 10_000_000
+
+    def q_at(t_ns):
+        return w * ((t_ns - T0_NS) / NS_PER_S)
+
+    # commands: NaN and infinite values are ignored; the last good command stays
+    d.send(0.1, 0.0, 0.0)
+    assert d.wait_wheels(KIN.inverse(0.1, 0.0, 0.0)) is not None
+    d.send(math.nan, 0.0, 0.0)
+    d.send(0.0, math.inf, 0.0)
+    d.send(0.0, 0.0, -math.inf)
+    # 0.5 s of good feedback, with every kind of bad feedback in it
+    t_ns = T0_NS
+    for i in range(51):
+        t_ns = T0_NS + i * dt_ns
+        d.feedback(t_ns, q_at(t_ns), w)
+        assert d.odom_at(t_ns) is not None  # in, before the next (no queue overflows)
+        if i == 10:
+            d.feedback(t_ns + 1, q_at(t_ns), w, names=['a', 'b', 'c', 'd'])     # unknown
+        elif i == 12:
+            d.feedback(t_ns + 1, q_at(t_ns)[:3], w[:3], names=JOINTS[:3])     # missing
+        elif i == 14:
+            msg = JointState(name=JOINTS, position=list(q_at(t_ns))[:3], velocity=list(w))
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns + 1, NS_PER_S)
+            d.js.publish(msg)                                                  # lengths
+        elif i == 16:
+            d.feedback(t_ns + 1, [math.nan, 0.0, 0.0, 0.0], w)                # NaN position
+        elif i == 18:
+            d.feedback(t_ns + 1, q_at(t_ns), [0.0, math.inf, 0.0, 0.0])       # inf velocity
+        elif i == 20:
+            d.feedback(t_ns - 5 * dt_ns, q_at(t_ns) + 100.0, w)               # back in time
+        elif i == 22:
+            d.feedback(t_ns, q_at(t_ns) + 100.0, w)                           # repeated
+    at_gap = d.odom_at(t_ns)
+    assert at_gap is not None, d.proc.output()
+    # a 2 s gap: the wheels turned meanwhile, but that interval is not integrated
+    gap_start = t_ns + 2 * NS_PER_S
+    for i in range(51):
+        t_ns = gap_start + i * dt_ns
+        d.feedback(t_ns, q_at(t_ns), w)
+        if i > 0:
+            assert d.odom_at(t_ns) is not None
+    last = d.odom_at(t_ns)
+    assert last is not None, d.proc.output()
+    assert_pose(at_gap, closed_form(*twist, 0.5), 50, 1.0)
+    assert_pose(last, closed_form(*twist, 0.5, *pose(at_gap)), 100, 1.0)
+    # no jump anywhere: between any two poses, no faster than the twist (the gap: no motion)
+    with d.odom.cond:
+        msgs = list(d.odom.messages)
+    assert finite(msgs) and finite(d.wheels.messages)
+    speed = math.hypot(twist[0], twist[1])
+    for a, b in zip(msgs, msgs[1:]):
+        (xa, ya, _), (xb, yb, _) = pose(a), pose(b)
+        dt = stamp_to_sec(b.header.stamp) - stamp_to_sec(a.header.stamp)
+        if dt > 1.0:
+            dt -= 2.0  # across the gap: its 2 s are not integrated
+        assert math.hypot(xb - xa, yb - ya) <= speed * dt * (1 + 1e-9) + 1e-12
+    expected = {'nan_command': 3, 'joint_names': 2, 'array_lengths': 1, 'nan_feedback': 2,
+                'stamp_not_increasing': 2, 'feedback_gap': 1}
+    status = diagnostics(diag, d.name,
+                         lambda v: v['bad_input_count'] >= sum(expected.values()))
+    assert status is not None, diagnostics(diag, d.name)
+    for kind, count in expected.items():
+        assert status['bad_input.' + kind] == count, (kind, status)
+    assert status['bad_input_count'] == sum(expected.values())
+    assert status['_level'] == DiagnosticStatus.WARN
+    assert d.proc.alive()
+    assert 'Traceback' not in d.proc.output()
+    # and the driver still drives
+    d.send(0.2, 0.0, 0.0)
+    assert d.wait_wheels(KIN.inverse(0.2, 0.0, 0.0)) is not None
+
+
+# Process ---------------------------------------------------------------------------------
+
+def test_exits_cleanly_on_sigint(driver):
+    d = driver()
+    d.send(0.1, 0.0, 0.0)
+    play(d, (0.1, 0.0, 0.0), 5)
+    t = time.monotonic()
+    assert d.stop() == 0, d.proc.output()
+    assert time.monotonic() - t < 3.0
+    assert 'Traceback' not in d.proc.output()
