@@ -6,10 +6,7 @@ A subscription on `relay_in` that republishes each std_msgs/Float64MultiArray on
 the difference between it and the driver is the driver's own work.
 """
 
-import sys
-
-from mecanum_base.ros_common import spin
-import rclpy
+from mecanum_base.ros_common import main_for
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
@@ -23,10 +20,7 @@ class Relay(Node):
         self.create_subscription(Float64MultiArray, 'relay_in', self.pub.publish, 10)
 
 
-def main():
-    """Run the relay until Ctrl-C."""
-    rclpy.init(args=sys.argv)
-    spin(Relay())
+main = main_for(Relay)
 
 
 if __name__ == '__main__':

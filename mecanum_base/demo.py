@@ -18,12 +18,12 @@ import sys
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-from .ros_common import make_executor
+from .ros_common import spin
 
 # (name, duration s, ROS-frame twist vx, vy, wz). Paper frame in brackets.
 PATH = (
@@ -61,12 +61,14 @@ class Demo(Node):
         super().__init__('mecanum_demo', namespace=namespace,
                          parameter_overrides=[Parameter('use_sim_time', value=True)])
         self.cmd_pub = self.create_publisher(Twist, 'cmd_vel', 10)
-        self.odom = self.truth = None
+        self.odom = self.truth = self._last_truth = None  # odom and truth: the same instant
+        self._truth_at = {}  # stamp -> true pose
         self.odom_path, self.true_path = [], []
         self.distance = 0.0
         self.max_error = 0.0
         self.start = None
-        self.done = False
+        self.finished = Future()  # completes when the path is done
+        self.last_report = None
         self.create_subscription(Odometry, 'odom', self._on_odom, 10)
         self.create_subscription(Odometry, 'ground_truth', self._on_truth, 10)
         self.create_timer(0.05, self._drive)
@@ -76,15 +78,24 @@ class Demo(Node):
             'error mm mrad'))
 
     def _on_odom(self, msg):
-        self.odom = _pose(msg)
-        self.odom_path.append(self.odom[:2])
+        # Compare with the true pose of the same instant: the sim stamps ground_truth and
+        # the wheel_states the odometry comes from alike.
+        stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        truth = self._truth_at.get(stamp)
+        if truth is not None:
+            self.odom, self.truth = _pose(msg), truth
+            self.odom_path.append(self.odom[:2])
 
     def _on_truth(self, msg):
         pose = _pose(msg)
-        if self.truth is not None:
-            self.distance += math.hypot(pose[0] - self.truth[0], pose[1] - self.truth[1])
-        self.truth = pose
+        if self._last_truth is not None:
+            self.distance += math.hypot(pose[0] - self._last_truth[0],
+                                        pose[1] - self._last_truth[1])
+        self._last_truth = pose
         self.true_path.append(pose[:2])
+        self._truth_at[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = pose
+        while len(self._truth_at) > 500:
+            del self._truth_at[next(iter(self._truth_at))]
 
     def segment(self):
         """Find the current segment: (name, twist), or None once the path is done."""
@@ -105,7 +116,8 @@ class Demo(Node):
         seg = self.segment()
         if seg is None:
             self.cmd_pub.publish(Twist())
-            self.done = True  # ends spin_until_done(); main prints the summary
+            if not self.finished.done():
+                self.finished.set_result(True)  # ends spin(); main prints the summary
             return
         msg = Twist()
         msg.linear.x, msg.linear.y, msg.angular.z = seg[1]
@@ -122,9 +134,12 @@ class Demo(Node):
         seg = self.segment()
         if seg is None:
             return
+        t = (self.get_clock().now() - self.start).nanoseconds * 1e-9
+        if self.last_report is not None and t - self.last_report < 0.5:
+            return  # the clock came in a burst: one line a second is enough
+        self.last_report = t
         e, ea = self.error()
         self.max_error = max(self.max_error, e)
-        t = (self.get_clock().now() - self.start).nanoseconds * 1e-9
         print('%6.1f %-9s %5.2f %5.2f %5.2f | %7.3f %7.3f %6.3f | %7.3f %7.3f %6.3f | %6.2f %6.2f'
               % ((t, seg[0]) + tuple(seg[1]) + self.odom + self.truth + (e * 1e3, ea * 1e3)),
               flush=True)
@@ -193,10 +208,10 @@ def main(args=None):
                                 'encoder_ticks_per_rev': opts.encoder_ticks}),
         _start('driver_node', ns, {'use_sim_time': 'true'}),
     ]
-    rclpy.init(args=ros_args)
+    rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
     demo = Demo(ns)
     try:
-        spin_until_done(demo)
+        spin(demo, demo.finished)
     finally:
         for p in procs:
             if p.poll() is None:
@@ -211,20 +226,6 @@ def main(args=None):
         demo.plot(opts.plot)
     demo.destroy_node()
     rclpy.try_shutdown()
-
-
-def spin_until_done(node):
-    """Spin the node until it is done or Ctrl-C is pressed."""
-    executor = make_executor()
-    executor.add_node(node)
-    never = Future()
-    try:
-        while rclpy.ok() and not node.done:
-            executor.spin_until_future_complete(never, timeout_sec=0.2)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.remove_node(node)
 
 
 if __name__ == '__main__':

@@ -3,6 +3,7 @@
 from collections import Counter
 import math
 import os
+import signal
 import time
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -12,6 +13,7 @@ import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from .params import BY_NAME, for_node
@@ -144,30 +146,42 @@ def make_executor():
     return EventsExecutor()
 
 
-def spin(node):
+def spin(node, done=None):
     """
-    Spin until shutdown (Ctrl-C, SIGTERM), then clean up.
+    Spin until Ctrl-C or SIGTERM (or until the future done completes), then clean up.
 
     The executor is spun in one-second slices: in this rclpy the EventsExecutor's untimed
-    spin() holds a core at 100 % and does not see SIGINT.
+    spin() holds a core at 100 % and does not see SIGINT. The signals only end the loop;
+    the node is destroyed and rclpy shut down after it, so no callback runs on a context
+    that is gone (rclpy's own handler shuts the context down under a running callback).
     """
     executor = make_executor()
     executor.add_node(node)
-    never = Future()
+    stop = Future() if done is None else done
+
+    def on_signal(signum, frame):
+        if not stop.done():
+            stop.set_result(signum)
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        while rclpy.ok():
-            executor.spin_until_future_complete(never, timeout_sec=1.0)
+        while rclpy.ok() and not stop.done():
+            executor.spin_until_future_complete(stop, timeout_sec=1.0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         executor.remove_node(node)
-        node.destroy_node()
-        rclpy.try_shutdown()
+        executor.shutdown()
 
 
 def main_for(node_class):
     """Make a console-script main() that runs one node of node_class."""
     def main(args=None):
-        rclpy.init(args=args)
-        spin(node_class())
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        node = node_class()
+        spin(node)
+        node.destroy_node()
+        rclpy.try_shutdown()
     return main
