@@ -52,6 +52,7 @@ def _run(launch, test_node, ns, sim_params=None, driver_params=None):
     pub = test_node.publisher(Twist, ns + '/cmd_vel')
     assert test_node.wait_for_subscribers(pub)
     assert odom.wait_count(3, timeout=15.0), 'the driver publishes no odometry'
+    assert truth.wait_count(3, timeout=15.0), 'the sim publishes no ground truth'
 
     def now():
         return stamp_to_sec(truth.last.header.stamp)
