@@ -83,14 +83,15 @@ class MecanumSim(Node):
         as_fast_as_possible = self.rate == 0.0
         elapsed = (self.pace_clock.now().nanoseconds - self._anchor_ns) * 1e-9
         target = math.inf if as_fast_as_possible else self._anchor_sim + elapsed * self.rate
+        if not as_fast_as_possible and abs(target - sim.time) > 1.0:
+            self._anchor()  # over a second behind, or the clock jumped: carry on from here
+            return
         period = sim.period_steps * sim.h
         while (sim.time + period <= target + 1e-9 and time.monotonic() - start < _CHUNK
                and self.context.ok()):  # Ctrl-C may end the context during the loop
             self._watchdog()
             sim.advance()
             self._publish_feedback()
-        if not as_fast_as_possible and target - sim.time > 1.0:
-            self._anchor()  # fell more than a second behind (or the clock jumped): let it go
 
     def _watchdog(self):
         timeout = self.p['command_timeout']

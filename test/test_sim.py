@@ -12,6 +12,8 @@ from mecanum_base.ros_common import stamp_to_sec
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -192,3 +194,38 @@ def test_parameters_are_refused_with_a_reason(launch, test_node, namespace):
     states = test_node.collect(JointState, namespace + '/wheel_states')
     assert states.wait_count(5, timeout=5.0)
     assert sim.alive(), sim.output()
+
+
+def test_follows_an_external_clock_with_use_sim_time(launch, test_node, namespace):
+    sim = launch('mecanum_sim', namespace=namespace, params={'use_sim_time': True})
+    states = test_node.collect(JointState, namespace + '/wheel_states', depth=1000)
+    clock_pub = test_node.publisher(ClockMsg, '/clock')
+    assert test_node.wait_for_subscribers(clock_pub)
+    t0 = 1000.0
+    for i in range(150):  # 1.5 s of someone else's time, published at about 100 Hz
+        clock_pub.publish(ClockMsg(clock=Time(seconds=t0 + 0.01 * i).to_msg()))
+        time.sleep(0.01)
+    assert sim.alive(), sim.output()
+    stamps = [stamp(m) for m in list(states.messages)]
+    assert stamps, 'no wheel_states on sim time'
+    assert all(t0 <= t <= t0 + 1.5 for t in stamps), stamps[:5]
+    assert stamps == sorted(stamps) and stamps[-1] - stamps[0] > 1.0
+
+
+def test_real_time_factor_and_a_new_feedback_rate(launch, test_node, namespace):
+    rtf = 10.0
+    sim = launch('mecanum_sim', namespace=namespace,
+                 params={'publish_clock': True, 'real_time_factor': rtf})
+    diags = test_node.collect(DiagnosticArray, '/diagnostics', depth=100)
+    states = test_node.collect(JointState, namespace + '/wheel_states', depth=2000)
+    # Paced at 10x: never faster than asked (one feedback period of jitter per second).
+    values = _diagnostics(diags, namespace, lambda v: v['sim_time'] > 2 * rtf)
+    assert values is not None, sim.output()
+    assert 0.5 * rtf <= values['real_time_factor'] <= rtf * (1 + 2 / D['feedback_rate'])
+    node = namespace + '/mecanum_sim'
+    (result,) = test_node.set_parameters(node, {'feedback_rate': 50.0})
+    assert result.successful, result.reason
+    states.clear()
+    assert states.wait_count(50, timeout=10.0)
+    gaps = np.diff([stamp(m) for m in list(states.messages)[5:]])
+    assert np.median(gaps) == pytest.approx(0.02, abs=1e-9)
