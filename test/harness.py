@@ -239,3 +239,30 @@ def wait_until(predicate, timeout=10.0, period=0.02):
         if value or time.monotonic() > deadline:
             return value
         time.sleep(period)
+
+
+def diagnostics(collector, name, predicate=lambda v: True, timeout=5.0):
+    """
+    Return the values of the named node's first status satisfying predicate, or None.
+
+    collector holds /diagnostics messages; values are {key: float, or str if not a number},
+    plus '_level' and '_message' of the status.
+    """
+    def values(msg):
+        for s in msg.status:
+            if s.name == name:
+                out = {kv.key: _number(kv.value) for kv in s.values}
+                out['_level'], out['_message'] = s.level, s.message
+                return out
+        return None
+
+    found = collector.wait_for(lambda m: values(m) is not None and predicate(values(m)),
+                               timeout)
+    return None if found is None else values(found)
+
+
+def _number(text):
+    try:
+        return float(text)
+    except ValueError:
+        return text

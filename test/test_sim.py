@@ -4,7 +4,7 @@ import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from harness import wait_until
+from harness import diagnostics, wait_until
 from mecanum_base.dynamics import mass_matrix
 from mecanum_base.kinematics import MecanumKinematics
 from mecanum_base.params import BY_NAME
@@ -61,26 +61,6 @@ def _send(pub, w, seconds, rate=50.0):
     while time.monotonic() < end:
         pub.publish(Float64MultiArray(data=[float(x) for x in w]))
         time.sleep(1.0 / rate)
-
-
-def _diagnostics(collector, ns, predicate, timeout=10.0):
-    """Values of the first sim diagnostics satisfying predicate, {key: float or str}."""
-    def values(msg):
-        for s in msg.status:
-            if s.name == ns + '/mecanum_sim':
-                return {kv.key: _num(kv.value) for kv in s.values}
-        return None
-
-    found = collector.wait_for(lambda m: (values(m) is not None and predicate(values(m))),
-                               timeout)
-    return None if found is None else values(found)
-
-
-def _num(text):
-    try:
-        return float(text)
-    except ValueError:
-        return text
 
 
 def test_wheel_speeds_settle_within_the_predicted_time(launch, test_node, namespace):
@@ -150,7 +130,8 @@ def test_watchdog_stops_the_wheels(launch, test_node, namespace):
     # No command since: after the timeout the setpoints are zero and the wheels coast to rest.
     states.clear()
     assert states.wait_for(lambda m: max(abs(v) for v in m.velocity) < 0.05, 5.0) is not None
-    values = _diagnostics(diags, namespace, lambda v: v.get('watchdog_trips', 0) >= 1)
+    values = diagnostics(diags, namespace + '/mecanum_sim',
+                         lambda v: v.get('watchdog_trips', 0) >= 1, 10.0)
     assert values is not None and values['watchdog_trips'] == 1
     assert sim.alive(), sim.output()
 
@@ -167,7 +148,8 @@ def test_bad_commands_are_counted_and_ignored(launch, test_node, namespace):
     for data in bad:
         pub.publish(Float64MultiArray(data=data))
     _send(pub, w, 0.5)
-    values = _diagnostics(diags, namespace, lambda v: v.get('bad_input_count', 0) >= len(bad))
+    values = diagnostics(diags, namespace + '/mecanum_sim',
+                         lambda v: v.get('bad_input_count', 0) >= len(bad), 10.0)
     assert values is not None, 'no diagnostics counting the bad commands'
     assert values['bad_input.command_length'] == 3 and values['bad_input.nan_command'] == 3
     assert 'warn' in sim.output().lower() or 'ignored' in sim.output()
@@ -219,7 +201,8 @@ def test_real_time_factor_and_a_new_feedback_rate(launch, test_node, namespace):
     diags = test_node.collect(DiagnosticArray, '/diagnostics', depth=100)
     states = test_node.collect(JointState, namespace + '/wheel_states', depth=2000)
     # Paced at 10x: never faster than asked (one feedback period of jitter per second).
-    values = _diagnostics(diags, namespace, lambda v: v['sim_time'] > 2 * rtf)
+    values = diagnostics(diags, namespace + '/mecanum_sim', lambda v: v['sim_time'] > 2 * rtf,
+                         10.0)
     assert values is not None, sim.output()
     assert 0.5 * rtf <= values['real_time_factor'] <= rtf * (1 + 2 / D['feedback_rate'])
     node = namespace + '/mecanum_sim'
