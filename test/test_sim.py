@@ -212,3 +212,13 @@ def test_real_time_factor_and_a_new_feedback_rate(launch, test_node, namespace):
     assert states.wait_count(50, timeout=10.0)
     gaps = np.diff([stamp(m) for m in list(states.messages)[5:]])
     assert np.median(gaps) == pytest.approx(0.02, abs=1e-9)
+
+
+def test_as_fast_as_possible_and_a_clean_ctrl_c(launch, test_node, namespace):
+    sim = launch('mecanum_sim', namespace=namespace,
+                 params={'publish_clock': True, 'real_time_factor': 0.0})
+    states = test_node.collect(JointState, namespace + '/wheel_states', depth=1000)
+    assert states.wait_count(200, timeout=15.0), sim.output()
+    assert sim.stop() == 0
+    output = sim.output()
+    assert 'Traceback' not in output and 'Exception' not in output, output
