@@ -26,6 +26,9 @@ PAPER_MOTIONS = (
     ((0.2, 0.15, 0.4), 3.0),     # combined: an arc
 )
 STOP = 0.5
+# This process publishes cmd_vel on the wall clock: at 10x the driver's timeout gets ten
+# times the sim seconds, the same slack in wall seconds as at real time.
+FAST = {'use_sim_time': True, 'cmd_vel_timeout': 10.0 * D['cmd_vel_timeout']}
 
 
 def _yaw(msg):
@@ -97,10 +100,18 @@ def _errors(odom, truth):
     return rows
 
 
+def _commanded_path():
+    """Length and total rotation of the path as commanded (no transients)."""
+    return (sum(math.hypot(vx, vy) * t for (vx, vy, _), t in PAPER_MOTIONS),
+            sum(abs(wz) * t for (_, _, wz), t in PAPER_MOTIONS))
+
+
 def _check(rows, position_bound, yaw_bound):
     assert len(rows) > 100, 'too few odom/ground_truth pairs'
     s_end, th_end = max(row[0] for row in rows), max(row[1] for row in rows)
-    assert s_end > 1.0 and th_end > 2.0, 'the robot did not drive the path'
+    length, rotation = _commanded_path()
+    # The wheels take ~0.4 s to reach speed, and coast as long when stopped: about even.
+    assert s_end > 0.8 * length and th_end > 0.8 * rotation, 'the robot did not drive the path'
     for s, th, e_pos, e_yaw in rows:
         assert e_pos <= position_bound(s, th), (s, th, e_pos)
         assert e_yaw <= yaw_bound(s, th), (s, th, e_yaw)
@@ -133,7 +144,7 @@ def test_odometry_with_encoder_quantization_within_its_resolution(
     yaw_q = r * delta / (2.0 * k)
     trans_q = r * delta / math.sqrt(2.0)
     odom, truth, _, _ = _run(
-        launch, test_node, namespace, driver_params={'use_sim_time': True},
+        launch, test_node, namespace, driver_params=FAST,
         sim_params={'encoder_ticks_per_rev': ticks, 'publish_clock': True,
                     'real_time_factor': 10.0})
     rows = _errors(odom, truth)
@@ -146,7 +157,7 @@ def test_sim_time_runs_ten_times_faster(launch, test_node, namespace):
     rtf = 10.0
     odom, truth, wall, simulated = _run(
         launch, test_node, namespace, sim_params={'publish_clock': True, 'real_time_factor': rtf},
-        driver_params={'use_sim_time': True})
+        driver_params=FAST)
     # The sim owns the clock: its time starts at zero.
     assert stamp_to_sec(truth.messages[0].header.stamp) < 10.0
     assert simulated >= sum(d for _, d in PAPER_MOTIONS) + len(PAPER_MOTIONS) * STOP
