@@ -5,6 +5,7 @@ import math
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TransformStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
+import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -24,6 +25,9 @@ except ImportError:
 
 _AXES = ('linear.x', 'linear.y', 'angular.z')
 _ZERO = (0.0, 0.0, 0.0)
+# Feedback of wheels turning this many times max_wheel_speed is not believed (an encoder
+# reset or wrap, a corrupt message): that interval is not integrated.
+_PLAUSIBLE = 10.0
 
 
 class MecanumDriver(Node):
@@ -64,10 +68,14 @@ class MecanumDriver(Node):
             [p[axis + '.max_velocity'] for axis in _AXES],
             [p[axis + '.max_acceleration'] for axis in _AXES])
         if self.odometry is None:
-            self.odometry = WheelOdometry(self.kinematics, p['feedback_timeout'])
-        else:  # keep the pose; the new geometry applies from the next interval on
-            self.odometry.kinematics = self.kinematics
-            self.odometry.max_gap = p['feedback_timeout']
+            self.odometry = WheelOdometry(self.kinematics)
+        # keep the pose; the new geometry applies from the next interval on
+        self.odometry.kinematics = self.kinematics
+        self.odometry.max_gap = p['feedback_timeout']
+        self.odometry.max_wheel_speed = _PLAUSIBLE * p['max_wheel_speed']
+        if list(p['wheel_joint_names']) != getattr(self, 'joint_names', None):
+            # the last sample's positions are in the old order: start a new interval
+            self.odometry.restart()
         self.joint_names = list(p['wheel_joint_names'])
         self._joint_index = {}
         self._pose_cov = _diagonal(p['pose_covariance_diagonal'])
@@ -86,6 +94,13 @@ class MecanumDriver(Node):
         if not all(math.isfinite(c) for c in v):
             self.bad('nan_command', 'cmd_vel with a NaN or infinite value %r' % (v,))
             return
+        with np.errstate(over='ignore', invalid='ignore'):
+            overflow = not np.all(np.isfinite(self.kinematics.inverse(*v)))
+        if overflow:
+            # finite, but wheel speeds beyond floating point: the same direction, slower (it
+            # is desaturated anyway)
+            peak = max(abs(c) for c in v)
+            v = tuple(c / peak for c in v)
         self.target = v
         self.last_cmd_time = self.get_clock().now()
         self._send_wheel_commands()
@@ -102,6 +117,9 @@ class MecanumDriver(Node):
             target = _ZERO
         twist, _ = self.limiter.limit(target, self.commanded, dt)
         wheels, scale = desaturate(self.kinematics.inverse(*twist), self.p['max_wheel_speed'])
+        if not np.all(np.isfinite(wheels)):  # cannot happen from a finite target; be sure
+            self.bad('nan_command', 'wheel speeds %r not finite; commanding zero' % (wheels,))
+            wheels, twist, scale = np.zeros(4), _ZERO, 1.0
         if scale < 1.0:
             self.saturations += 1
             twist = [c * scale for c in twist]
@@ -134,9 +152,10 @@ class MecanumDriver(Node):
             self.bad('joint_names', 'wheel_states with %s (got %s)' % (reason, list(msg.name)))
             return
         n = len(msg.name)
-        if len(msg.position) not in (0, n) or len(msg.velocity) not in (0, n):
-            self.bad('array_lengths', 'wheel_states with %d names, %d positions, %d velocities'
-                     % (n, len(msg.position), len(msg.velocity)))
+        lengths = (len(msg.position), len(msg.velocity), len(msg.effort))
+        if any(length not in (0, n) for length in lengths):
+            self.bad('array_lengths', 'wheel_states with %d names, %d positions, %d velocities, '
+                     '%d efforts' % ((n,) + lengths))
             return
         positions = [msg.position[i] for i in order] if msg.position else None
         velocities = [msg.velocity[i] for i in order] if msg.velocity else None

@@ -197,17 +197,31 @@ class TestNode:
         """Wait until n publishers are on topic; returns whether they are."""
         return wait_until(lambda: self.node.count_publishers(topic) >= n, timeout)
 
-    def call(self, srv_type, name, request, timeout=10.0):
-        """Call a service and return its response (None on time-out)."""
+    def call(self, srv_type, name, request, timeout=10.0, attempt=2.0):
+        """
+        Call a service and return its response (None on time-out).
+
+        A request sent before the server has matched the new client's response reader gets
+        no response (rmw: "failed to send response (timeout)"), so a request unanswered
+        after `attempt` seconds is sent again: only for idempotent services (parameters,
+        reset_odometry).
+        """
+        deadline = time.monotonic() + timeout
         client = self.node.create_client(srv_type, name)
         try:
             if not client.wait_for_service(timeout_sec=timeout):
                 return None
-            future = client.call_async(request)
-            done = threading.Event()
-            future.add_done_callback(lambda f: done.set())
-            done.wait(timeout)
-            return future.result() if future.done() else None
+            while True:
+                future = client.call_async(request)
+                done = threading.Event()
+                future.add_done_callback(lambda f: done.set())
+                left = deadline - time.monotonic()
+                done.wait(max(0.0, min(attempt, left)))
+                if future.done():
+                    return future.result()
+                client.remove_pending_request(future)
+                if time.monotonic() >= deadline:
+                    return None
         finally:
             self.node.destroy_client(client)
 

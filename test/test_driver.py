@@ -14,7 +14,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
-from harness import NodeProcess, TestNode, wait_until
+from harness import diagnostics, NodeProcess, TestNode, wait_until
 from mecanum_base.kinematics import MecanumKinematics, NULL_DIRECTION
 from mecanum_base.params import BY_NAME
 from mecanum_base.ros_common import stamp_to_sec
@@ -146,28 +146,6 @@ def assert_pose(msg, expected, n, size):
     assert abs(x - expected[0]) <= tol, (x, expected)
     assert abs(y - expected[1]) <= tol, (y, expected)
     assert abs(angle_diff(yaw, expected[2])) <= tol, (yaw, expected)
-
-
-def diagnostics(collector, name, predicate=lambda v: True, timeout=5.0):
-    """Return the values of the named node's first status satisfying predicate, or None."""
-    def values(msg):
-        for s in msg.status:
-            if s.name == name:
-                out = {kv.key: _num(kv.value) for kv in s.values}
-                out['_level'], out['_message'] = s.level, s.message
-                return out
-        return None
-
-    found = collector.wait_for(lambda m: values(m) is not None and predicate(values(m)),
-                               timeout)
-    return None if found is None else values(found)
-
-
-def _num(text):
-    try:
-        return float(text)
-    except ValueError:
-        return text
 
 
 def finite(messages):
@@ -564,6 +542,11 @@ def test_every_bad_input_counted_no_crash_no_nan_no_jump(driver, diag):
             d.feedback(t_ns - 5 * dt_ns, q_at(t_ns) + 100.0, w)               # back in time
         elif i == 22:
             d.feedback(t_ns, q_at(t_ns) + 100.0, w)                           # repeated
+        elif i == 24:
+            msg = JointState(name=JOINTS, position=list(q_at(t_ns)), velocity=list(w),
+                             effort=[0.0, 0.0])
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns + 1, NS_PER_S)
+            d.js.publish(msg)                                                  # lengths
     at_gap = d.odom_at(t_ns)
     assert at_gap is not None, d.proc.output()
     # a 2 s gap: the wheels turned meanwhile, but that interval is not integrated
@@ -588,7 +571,7 @@ def test_every_bad_input_counted_no_crash_no_nan_no_jump(driver, diag):
         if dt > 1.0:
             dt -= 2.0  # across the gap: its 2 s are not integrated
         assert math.hypot(xb - xa, yb - ya) <= speed * dt * (1 + 1e-9) + 1e-12
-    expected = {'nan_command': 3, 'joint_names': 2, 'array_lengths': 1, 'nan_feedback': 2,
+    expected = {'nan_command': 3, 'joint_names': 2, 'array_lengths': 2, 'nan_feedback': 2,
                 'stamp_not_increasing': 2, 'feedback_gap': 1}
     status = diagnostics(diag, d.name,
                          lambda v: v['bad_input_count'] >= sum(expected.values()))
@@ -602,6 +585,67 @@ def test_every_bad_input_counted_no_crash_no_nan_no_jump(driver, diag):
     # and the driver still drives
     d.send(0.2, 0.0, 0.0)
     assert d.wait_wheels(KIN.inverse(0.2, 0.0, 0.0)) is not None
+
+
+def test_huge_and_implausible_input(driver, diag):
+    d = driver()
+    # a finite command too large for floating point wheel speeds: its direction, desaturated
+    d.send(1e308, 1e308, 0.0)
+    m = d.wait_wheels([D['max_wheel_speed'], 0.0, D['max_wheel_speed'], 0.0])
+    assert m is not None, d.wheels.last
+    twist = (0.3, -0.1, 0.4)
+    w = KIN.inverse(*twist)
+    dt_ns = 10_000_000
+    t_ns = T0_NS
+    for i in range(42):
+        t_ns = T0_NS + i * dt_ns
+        t = (t_ns - T0_NS) / NS_PER_S
+        if i <= 20:
+            q = 1000.0 + w * t                   # encoders far from zero
+        else:
+            q = w * (t - 0.21)                   # reset to zero at i = 21: not believed
+        d.feedback(t_ns, q, w * 1e300 if i == 30 else w)  # absurd speeds at i = 30
+        if i not in (21, 30):
+            assert d.odom_at(t_ns) is not None, (i, d.proc.output())
+    last = d.odom_at(t_ns)
+    # 41 intervals, of which the reset's and the absurd one's are not integrated
+    assert_pose(last, closed_form(*twist, 0.39), 41, 1.0)
+    with d.odom.cond:
+        msgs = list(d.odom.messages)
+    assert finite(msgs) and finite(d.wheels.messages)
+    speed = math.hypot(twist[0], twist[1])
+    for a, b in zip(msgs, msgs[1:]):
+        (xa, ya, _), (xb, yb, _) = pose(a), pose(b)
+        dt = stamp_to_sec(b.header.stamp) - stamp_to_sec(a.header.stamp)
+        assert math.hypot(xb - xa, yb - ya) <= speed * dt * (1 + 1e-9) + 1e-12
+    status = diagnostics(diag, d.name, lambda v: v['bad_input_count'] >= 2)
+    assert status is not None
+    assert status['bad_input.implausible_feedback'] == 2, status
+    assert status['bad_input_count'] == 2, status
+
+
+def test_joint_mapping_changed_at_run_time_no_jump(driver, node):
+    d = driver()
+    twist = (0.3, 0.2, 0.5)
+    stamps = play(d, twist, 20)
+    before = d.odom_at(stamps[-1])
+    # the user swaps which joint is front-right and which front-left: the last sample's
+    # positions are in the old order, so that interval must not be integrated
+    swapped = [JOINTS[1], JOINTS[0], JOINTS[2], JOINTS[3]]
+    result = node.set_parameters(d.name, {'wheel_joint_names': swapped})
+    assert result[0].successful, result[0].reason
+    w = KIN.inverse(*twist)
+    t1, t2 = stamps[-1] + 10_000_000, stamps[-1] + 20_000_000
+    d.feedback(t1, w * ((t1 - T0_NS) / NS_PER_S), w)
+    d.feedback(t2, w * ((t2 - T0_NS) / NS_PER_S), w)
+    first, second = d.odom_at(t1), d.odom_at(t2)
+    assert first is not None and second is not None
+    assert pose(first) == pose(before)
+    # the next interval is integrated with the new (swapped) mapping
+    moved = KIN.forward(w[[1, 0, 2, 3]]) * 0.01
+    x, y, _ = pose(before)
+    x2, y2, _ = pose(second)
+    assert math.hypot(x2 - x, y2 - y) <= math.hypot(*moved[:2]) * (1 + 1e-9)
 
 
 # Process ---------------------------------------------------------------------------------

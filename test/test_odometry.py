@@ -347,3 +347,58 @@ def test_velocity_only_gap_and_back():
     for i in range(1, 51):
         assert odo.update(2.0 + 0.01 * i, None, list(w)) is None
     assert_pose(odo, closed_form(*twist, 0.5, *at), 100)
+
+
+def test_overflowing_motion_not_integrated():
+    """Finite feedback so large the motion overflows: refused, no inf, no jump."""
+    twist = (0.2, 0.1, 0.3)
+    w = KIN.inverse(*twist)
+    odo = WheelOdometry(KIN)
+    assert odo.update(0.0, list(w * 0.0), list(w)) is None
+    assert odo.update(0.01, list(w * 0.01), list(w)) is None
+    at = pose_of(odo)
+    assert odo.update(0.02, [1e308, -1e308, 1e308, -1e308], list(w)) == \
+        WheelOdometry.NOT_FINITE
+    assert odo.update(0.03, [-1e308, 1e308, -1e308, 1e308], list(w)) == \
+        WheelOdometry.NOT_FINITE
+    assert pose_of(odo) == at
+    assert odo.update(0.04, list(w * 0.01), list(w)) == WheelOdometry.NOT_FINITE
+    assert odo.update(0.05, list(w * 0.02), list(w)) is None
+    assert_pose(odo, closed_form(*twist, 0.01, *at), 3)
+    assert all(math.isfinite(v) for v in pose_of(odo) + (odo.pose.vx, odo.slip))
+
+
+@pytest.mark.parametrize('positions', [True, False])
+def test_implausible_wheel_speeds_not_integrated(positions):
+    """An encoder reset (positions back to 0 at speed) or absurd speeds: no jump."""
+    twist = (0.2, 0.1, 0.3)
+    w = KIN.inverse(*twist)
+    odo = WheelOdometry(KIN, max_wheel_speed=300.0)
+    q0 = 1000.0 if positions else 0.0
+    times = [0.01 * i for i in range(11)]
+    for t in times:
+        assert odo.update(t, list(q0 + w * t) if positions else None, list(w)) is None
+    at = pose_of(odo)
+    if positions:  # the encoders restart from zero
+        assert odo.update(0.11, list(w * 0.0), list(w)) == WheelOdometry.IMPLAUSIBLE
+        assert odo.update(0.12, list(w * 0.01), list(w)) is None
+    else:
+        assert odo.update(0.11, None, list(w * 1000.0)) == WheelOdometry.IMPLAUSIBLE
+        assert odo.update(0.12, None, list(w * 1000.0)) == WheelOdometry.IMPLAUSIBLE
+        assert odo.update(0.13, None, list(w)) == WheelOdometry.IMPLAUSIBLE  # the mean
+        assert odo.update(0.14, None, list(w)) is None
+    assert_pose(odo, closed_form(*twist, 0.01, *at), 12)
+
+
+def test_restart_starts_a_new_interval():
+    twist = (0.2, 0.1, 0.3)
+    w = KIN.inverse(*twist)
+    odo = WheelOdometry(KIN)
+    odo.update(0.0, list(w * 0.0), list(w))
+    odo.update(0.01, list(w * 0.01), list(w))
+    at = pose_of(odo)
+    odo.restart()
+    assert odo.update(0.02, list(w[::-1] * 0.02), list(w)) is None  # positions in another order
+    assert pose_of(odo) == at
+    odo.update(0.03, list(w[::-1] * 0.03), list(w[::-1]))
+    assert odo.pose.x != at[0]
