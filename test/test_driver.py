@@ -12,6 +12,7 @@ import math
 import random
 import time
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
 from harness import diagnostics, NodeProcess, TestNode, wait_until
@@ -21,6 +22,7 @@ from mecanum_base.ros_common import stamp_to_sec
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
@@ -41,10 +43,11 @@ T0_NS = 1 * NS_PER_S  # feedback timeline starts at t = 1 s: its float stamps lo
 class Driver:
     """One mecanum_driver process and the test node's ends of its topics."""
 
-    def __init__(self, node, namespace, params=None, stamped=False, start=None):
+    def __init__(self, node, namespace, params=None, stamped=False, start=None,
+                 extra_args=()):
         self.node, self.ns = node, namespace
         self.proc = (start or NodeProcess)('mecanum_driver', namespace=namespace,
-                                           params=params or {})
+                                           params=params or {}, extra_args=extra_args)
         self.stamped = stamped
         self.cmd = node.publisher(TwistStamped if stamped else Twist, namespace + '/cmd_vel')
         self.js = node.publisher(JointState, namespace + '/wheel_states', depth=1000)
@@ -188,8 +191,9 @@ def shared(node):
 @pytest.fixture
 def driver(node, namespace, launch):
     """Start drivers of this test's own, with the given parameters."""
-    def start(stamped=False, **params):
-        return Driver(node, namespace, params, stamped=stamped, start=launch)
+    def start(stamped=False, extra_args=(), **params):
+        return Driver(node, namespace, params, stamped=stamped, start=launch,
+                      extra_args=extra_args)
     return start
 
 
@@ -338,6 +342,58 @@ def test_twist_stamped(driver, node):
     assert types[d.ns + '/cmd_vel'] == ['geometry_msgs/msg/TwistStamped']
     d.send(0.1, -0.2, 0.3)
     assert d.wait_wheels(KIN.inverse(0.1, -0.2, 0.3)) is not None, d.proc.output()
+
+
+def test_sim_time_timeout_and_stream_follow_the_clock(driver, node, namespace):
+    # /clock remapped into the test's namespace, so no other node hears this clock
+    d = driver(use_sim_time=True, extra_args=['-r', '/clock:=%s/clock' % namespace])
+    clock = node.publisher(Clock, namespace + '/clock')
+    assert node.wait_for_subscribers(clock)
+
+    def tick(t_ns):
+        sec, nsec = divmod(t_ns, NS_PER_S)
+        clock.publish(Clock(clock=Time(sec=sec, nanosec=nsec)))
+
+    t_ns = 100 * NS_PER_S
+    tick(t_ns)
+    time.sleep(0.2)
+    w = KIN.inverse(0.2, 0.0, 0.1)
+    d.send(0.2, 0.0, 0.1)
+    assert d.wait_wheels(w) is not None  # at once, whatever the clock
+    # the clock stands still for longer than the timeout: no stream, and no timeout
+    d.wheels.clear()
+    time.sleep(2 * D['cmd_vel_timeout'])
+    assert len(d.wheels) <= 1
+    # 0.4 s of simulated time: the stream at 50 Hz of it, still the command
+    for _ in range(40):
+        t_ns += 10_000_000
+        tick(t_ns)
+        time.sleep(0.005)
+    time.sleep(0.1)
+    with d.wheels.cond:
+        msgs = list(d.wheels.messages)
+    assert 0.4 / PERIOD - 3 <= len(msgs) <= 0.4 / PERIOD + 2
+    assert all(np.allclose(m.data, w, rtol=0, atol=1e-12) for m in msgs)
+    # past the timeout in simulated time: zeros
+    for _ in range(20):
+        t_ns += 10_000_000
+        tick(t_ns)
+        time.sleep(0.005)
+    assert d.wait_wheels(np.zeros(4)) is not None
+
+
+def test_tf_published_when_available(driver, node):
+    tf2_msgs = pytest.importorskip('tf2_msgs.msg', reason='tf2_msgs is not installed '
+                                   '(not on PyPI): the driver publishes no /tf')
+    d = driver()
+    tf = node.collect(tf2_msgs.TFMessage, '/tf')
+    stamps = play(d, (0.1, 0.0, 0.2), 10)
+    sec, nsec = divmod(stamps[-1], NS_PER_S)
+    m = tf.wait_for(lambda m: any(
+        t.header.stamp.sec == sec and t.header.stamp.nanosec == nsec
+        and t.header.frame_id == 'odom' and t.child_frame_id == 'base_link'
+        for t in m.transforms))
+    assert m is not None
 
 
 def test_two_namespaces_do_not_hear_each_other(shared, driver):
