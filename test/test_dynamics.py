@@ -180,7 +180,8 @@ def test_fast_path_equals_general_path(first, second):
             fast.advance()
             for _ in range(n):
                 slow.step()
-    assert len(used) < 60 * n or slow.saturated_steps > 0  # the fast path ran unless saturated
+    if slow.saturated_steps == 0:
+        assert not used  # unsaturated: every period went the fast way
     scale = 1.0 + np.max(np.abs(slow.q))
     assert np.allclose(fast.q, slow.q, rtol=0, atol=1e-9 * scale)
     assert np.allclose(fast.qd, slow.qd, rtol=0, atol=1e-9 * scale)
