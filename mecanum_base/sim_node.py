@@ -3,11 +3,11 @@
 import math
 import time
 
+from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -50,7 +50,9 @@ class MecanumSim(Node):
             self.sim = SimulatedBase(**model)
         else:
             self.sim.configure(**model)
-        self.joint_names = list(p['wheel_joint_names'])
+        self._states = JointState(name=list(p['wheel_joint_names']))
+        self._truth = Odometry(child_frame_id='base_link')
+        self._truth.header.frame_id = 'odom'
         self.rate = p['real_time_factor'] if self.own_time else 1.0
         self._anchor()
         period = self.sim.period_steps * self.sim.h
@@ -107,26 +109,22 @@ class MecanumSim(Node):
             ns = round(self.sim.time * 1e9)
         else:
             ns = self._anchor_ns + round((self.sim.time - self._anchor_sim) * 1e9)
-        return Time(nanoseconds=ns).to_msg()
+        return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
     def _publish_feedback(self):
         sim, stamp = self.sim, self._stamp()
         if self.clock_pub is not None:
             self.clock_pub.publish(ClockMsg(clock=stamp))
+        states, truth = self._states, self._truth  # reused: building an Odometry is slow
         positions, velocities, efforts = sim.feedback()
-        states = JointState(name=self.joint_names, position=positions.tolist(),
-                            velocity=velocities.tolist(), effort=efforts.tolist())
-        states.header.stamp = stamp
+        states.position, states.velocity = positions.tolist(), velocities.tolist()
+        states.effort, states.header.stamp = efforts.tolist(), stamp
         self.states_pub.publish(states)
-        truth = Odometry(child_frame_id='base_link')
-        truth.header.stamp, truth.header.frame_id = stamp, 'odom'
-        pose = sim.pose
-        truth.pose.pose.position.x, truth.pose.pose.position.y = pose.x, pose.y
-        q = truth.pose.pose.orientation
-        q.x, q.y, q.z, q.w = pose.quaternion
-        vx, vy, wz = sim.twist.tolist()
-        truth.twist.twist.linear.x, truth.twist.twist.linear.y = vx, vy
-        truth.twist.twist.angular.z = wz
+        truth.header.stamp, pose, twist = stamp, truth.pose.pose, truth.twist.twist
+        pose.position.x, pose.position.y = sim.pose.x, sim.pose.y
+        q = pose.orientation
+        q.x, q.y, q.z, q.w = sim.pose.quaternion
+        twist.linear.x, twist.linear.y, twist.angular.z = sim.twist.tolist()
         self.truth_pub.publish(truth)
 
     # Diagnostics -----------------------------------------------------------------------
