@@ -180,7 +180,11 @@ def main_for(node_class):
     """Make a console-script main() that runs one node of node_class."""
     def main(args=None):
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        node = node_class()
+        try:
+            node = node_class()
+        except KeyboardInterrupt:  # Ctrl-C while starting up: no traceback, exit 0
+            rclpy.try_shutdown()
+            return
         spin(node)
         node.destroy_node()
         rclpy.try_shutdown()

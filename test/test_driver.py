@@ -714,3 +714,15 @@ def test_exits_cleanly_on_sigint(driver):
     assert d.stop() == 0, d.proc.output()
     assert time.monotonic() - t < 3.0
     assert 'Traceback' not in d.proc.output()
+
+
+def test_sigint_while_starting_up_exits_cleanly(node, namespace):
+    proc = NodeProcess('mecanum_driver', namespace=namespace)
+    try:
+        # SIGINT as soon as the node shows on the graph: it is still being built
+        assert wait_until(lambda: node.node.count_publishers(namespace + '/wheel_commands'),
+                          timeout=20.0, period=0.001)
+    finally:
+        code = proc.stop()
+    assert code == 0, proc.output()
+    assert 'Traceback' not in proc.output()

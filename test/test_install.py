@@ -55,6 +55,8 @@ def run_and_stop(test_node, path, env, namespace):
     try:
         up = test_node.wait_for_publishers(namespace + '/wheel_commands', timeout=20.0)
         assert up, 'the node did not come up'
+        answers = test_node.get_parameters(namespace + '/mecanum_driver', ['wheel_radius'])
+        assert answers == {'wheel_radius': 0.05}, answers
     finally:
         proc.send_signal(signal.SIGINT)
         try:
