@@ -63,6 +63,7 @@ class SimulatedBase:
         self.h = 1.0 / p['physics_rate']
         self.period_steps = max(1, int(round(p['physics_rate'] / p['feedback_rate'])))
         self.Ad, self.Bd = self.dynamics.zoh(self.h)
+        self._AB = np.hstack([self.Ad, self.Bd])
         self._build_fast_path(self.period_steps)
         if self._rng is None or p['noise_seed'] != old_seed:
             self._rng = np.random.default_rng(p['noise_seed'])
@@ -115,16 +116,17 @@ class SimulatedBase:
         tmax = self.p['max_wheel_torque']
         e = self.setpoint - self.qd
         z = self.z + self.p['esc_ki'] * self.h * e
-        v = self.p['esc_kp'] * e + z
-        wind = (np.abs(v) > tmax) & (e * v > 0.0)
-        z = np.where(wind, self.z, z)
-        v = self.p['esc_kp'] * e + z
-        u = np.clip(v, -tmax, tmax)
-        if np.any(np.abs(v) > tmax):
-            self.saturated_steps += 1
-        x = self.Ad @ np.concatenate([self.q, self.qd]) + self.Bd @ u
-        self._move_to(x[:4][None, :])
-        self.qd, self.z, self.u = x[4:], z, u
+        u = self.p['esc_kp'] * e + z
+        saturated = np.abs(u) > tmax
+        if saturated.any():
+            z = np.where(saturated & (e * u > 0.0), self.z, z)
+            u = self.p['esc_kp'] * e + z
+            if np.any(np.abs(u) > tmax):
+                self.saturated_steps += 1
+                u = np.clip(u, -tmax, tmax)
+        x = self._AB @ np.concatenate([self.q, self.qd, u])
+        self.pose.integrate(*(self.kinematics.J_pinv @ (x[:4] - self.q)).tolist())
+        self.q, self.qd, self.z, self.u = x[:4], x[4:], z, u
         self.steps += 1
 
     def advance(self, n=None):
