@@ -726,3 +726,34 @@ def test_sigint_while_starting_up_exits_cleanly(node, namespace):
         code = proc.stop()
     assert code == 0, proc.output()
     assert 'Traceback' not in proc.output()
+
+
+def test_parameters_described_with_ranges(driver, node):
+    from rcl_interfaces.srv import DescribeParameters
+    d = driver()
+    names = ['wheel_radius', 'wheel_joint_names', 'use_stamped_cmd_vel', 'cmd_vel_timeout']
+    r = node.call(DescribeParameters, d.name + '/describe_parameters',
+                  DescribeParameters.Request(names=names))
+    assert r is not None
+    by_name = {desc.name: desc for desc in r.descriptors}
+    for name in names:
+        assert by_name[name].description == BY_NAME[name].description
+    lo, hi = BY_NAME['wheel_radius'].bounds
+    rng = by_name['wheel_radius'].floating_point_range[0]
+    assert (rng.from_value, rng.to_value) == (lo, hi)
+    assert by_name['use_stamped_cmd_vel'].read_only
+
+
+def test_rate_and_timeout_changed_at_run_time(driver, node):
+    d = driver()
+    result = node.set_parameters(d.name, {'command_rate': 10.0, 'cmd_vel_timeout': 2.0})
+    assert all(r.successful for r in result), [r.reason for r in result]
+    w = KIN.inverse(0.1, 0.1, 0.0)
+    d.send(0.1, 0.1, 0.0)
+    assert d.wait_wheels(w) is not None
+    d.wheels.clear()
+    time.sleep(1.5)  # beyond the old timeout, within the new
+    with d.wheels.cond:
+        msgs = list(d.wheels.messages)
+    assert 1.5 * 10.0 - 3 <= len(msgs) <= 1.5 * 10.0 + 2  # 10 Hz now, not 50
+    assert all(np.allclose(m.data, w, rtol=0, atol=1e-12) for m in msgs)
