@@ -112,9 +112,12 @@ class MecanumDriver(Node):
         self.last_send_time = now
         timeout = self.p['cmd_vel_timeout']
         target = self.target
-        if self.last_cmd_time is None or (
-                timeout > 0.0 and (now - self.last_cmd_time).nanoseconds * 1e-9 > timeout):
+        if self.last_cmd_time is None:
             target = _ZERO
+        elif timeout > 0.0:
+            age = (now - self.last_cmd_time).nanoseconds * 1e-9
+            if not 0.0 <= age <= timeout:  # too old, or the clock went back: unknown age
+                target = _ZERO
         twist, _ = self.limiter.limit(target, self.commanded, dt)
         wheels, scale = desaturate(self.kinematics.inverse(*twist), self.p['max_wheel_speed'])
         if not np.all(np.isfinite(wheels)):  # cannot happen from a finite target; be sure

@@ -380,6 +380,17 @@ def test_sim_time_timeout_and_stream_follow_the_clock(driver, node, namespace):
         tick(t_ns)
         time.sleep(0.005)
     assert d.wait_wheels(np.zeros(4)) is not None
+    # a command, then the clock jumps back (a restarted simulation): the command's age is
+    # unknown, so it is not held until the clock catches up with it
+    d.send(0.2, 0.0, 0.1)
+    assert d.wait_wheels(w) is not None
+    d.wheels.clear()
+    t_ns = 50 * NS_PER_S
+    for _ in range(10):
+        t_ns += 10_000_000
+        tick(t_ns)
+        time.sleep(0.005)
+    assert d.wait_wheels(np.zeros(4)) is not None
 
 
 def test_tf_published_when_available(driver, node):
