@@ -22,7 +22,8 @@ import time
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(REPO, 'test'))
 
-from harness import NodeProcess, TestNode  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from harness import diagnostics, NodeProcess, TestNode  # noqa: E402
 from mecanum_base.odometry import Odometry  # noqa: E402
 from mecanum_base.ros_common import stamp_to_sec  # noqa: E402
 from mecanum_base.simulated_base import SimulatedBase  # noqa: E402
@@ -98,6 +99,25 @@ def node_rtf(test, seconds):
     return rtf, received
 
 
+def node_rtf_reported(test, seconds):
+    """Measure the same from the sim's own /diagnostics, with nobody on /clock."""
+    ns = '/bench_sim_diag_%d' % os.getpid()
+    diags = test.collect(DiagnosticArray, '/diagnostics', depth=100)
+    sim = NodeProcess('mecanum_sim', namespace=ns, params={
+        'publish_clock': True, 'real_time_factor': 0.0, 'feedback_rate': 100.0})
+    try:
+        assert diagnostics(diags, ns + '/mecanum_sim', timeout=20.0) is not None, sim.output()
+        time.sleep(seconds + 1.0)
+        with diags.cond:
+            got = [(t, float(kv.value)) for m, t in zip(diags.messages, diags.times)
+                   for st in m.status if st.name == ns + '/mecanum_sim'
+                   for kv in st.values if kv.key == 'sim_time']
+        (t0, s0), (t1, s1) = got[0], got[-1]
+        return (s1 - s0) / (t1 - t0)
+    finally:
+        sim.stop()
+
+
 def main():
     """Run the benchmark and write bench/results_sim.md."""
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[1])
@@ -115,11 +135,13 @@ def main():
     test = TestNode('bench_sim')
     try:
         rtf, received = node_rtf(test, args.seconds)
+        reported = node_rtf_reported(test, args.seconds)
     finally:
         test.close()
         rclpy.try_shutdown()
     print('node: real-time factor %.1f at real_time_factor 0, feedback 100 Hz '
-          '(/clock received at %.0f Hz)' % (rtf, received), flush=True)
+          '(/clock received at %.0f Hz); %.1f with nobody on /clock (sim_time in its '
+          '/diagnostics)' % (rtf, received, reported), flush=True)
     cmd = 'bash bench/run sim.py' + (' --seconds %g' % args.seconds
                                      if args.seconds != 3.0 else '')
     lines = [
@@ -143,7 +165,10 @@ def main():
         '',
         '| node | real-time factor |',
         '|---|---|',
-        '| mecanum_sim, publish_clock, real_time_factor 0, feedback 100 Hz | %.1f |' % rtf,
+        '| mecanum_sim, publish_clock, real_time_factor 0, feedback 100 Hz: /clock counted '
+        'here | %.1f |' % rtf,
+        '| the same, nobody on /clock: sim_time in its /diagnostics over the wall | %.1f |'
+        % reported,
         '',
         'Targets (issue 3): pure model >= 100x real time; node >= 20x.',
     ]
