@@ -304,36 +304,48 @@ def test_body_velocity_limits_scale_all_axes(driver):
     assert d.wait_wheels(KIN.inverse(0.15, 0.05, 0.5)) is not None
 
 
+def _ns(stamp):
+    return stamp.sec * NS_PER_S + stamp.nanosec
+
+
 def test_body_acceleration_limit_ramps(driver, node):
+    """
+    Up after a command and down after its timeout, at the acceleration limit of node time.
+
+    Open loop, so that the odometry reports each commanded twist with the node time it was
+    sent at: odom i carries the twist commanded at send i-1, which the limit allowed to
+    differ from the one before by at most a * (t[i-1] - t[i-2]).
+    """
     accel = 1.0
-    d = driver(**{'linear.x.max_acceleration': accel})
+    d = driver(open_loop=True, **{'linear.x.max_acceleration': accel})
     target = np.array([0.3, 0.15, 0.0])
-    d.wheels.clear()
-    sent = time.monotonic()
+    d.odom.clear()
     d.send(*target)
-    reached = d.wait_wheels(KIN.inverse(*target), timeout=3.0, tol=1e-12)
-    assert reached is not None
-    with d.wheels.cond:
-        msgs = list(d.wheels.messages[:d.wheels.messages.index(reached) + 1])
-        t_reached = d.wheels.times[len(msgs) - 1]
-    twists = [KIN.forward(np.asarray(m.data)) for m in msgs]
-    for v in twists:  # on the way, always the direction asked for
-        assert abs(v[0] * target[1] - v[1] * target[0]) <= 1e-12 and abs(v[2]) <= 1e-12
-        assert -1e-12 <= v[0] <= target[0] + 1e-12
-    assert all(b[0] >= a[0] - 1e-12 for a, b in zip(twists, twists[1:]))
-    # the ramp takes vx / a; it may start up to one tick early (the time since the last
-    # tick counts) and end up to a tick late, plus the delivery
-    ramp = target[0] / accel
-    assert ramp - PERIOD - 0.01 <= t_reached - sent <= ramp + PERIOD + 0.1
-    # and down again after the timeout: a ramp, not a step
+    assert d.wait_wheels(KIN.inverse(*target), timeout=3.0, tol=1e-12) is not None
     d.wheels.clear()
-    stopped = d.wait_wheels(np.zeros(4), timeout=3.0)
-    assert stopped is not None
-    with d.wheels.cond:
-        down = [KIN.forward(np.asarray(m.data))[0] for m in d.wheels.messages]
-    between = [vx for vx in down if 1e-12 < vx < target[0] - 1e-12]
-    assert len(between) >= 0.8 * ramp / PERIOD - 1, down
-    assert between == sorted(between, reverse=True)
+    assert d.wait_wheels(np.zeros(4), timeout=3.0) is not None  # after the timeout
+    time.sleep(3 * PERIOD)
+    with d.odom.cond:
+        msgs = list(d.odom.messages)
+    t = [_ns(m.header.stamp) for m in msgs]
+    v = [np.array([m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z])
+         for m in msgs]
+    assert np.allclose(v[-1], 0.0, atol=1e-12)
+    full = [i for i, x in enumerate(v) if np.allclose(x, target, rtol=0, atol=1e-12)]
+    assert full, v
+    ramp = target[0] / accel
+    up = [i for i in range(full[0]) if v[i][0] > 1e-12]
+    down = [i for i in range(full[-1] + 1, len(v)) if v[i][0] > 1e-12]
+    # there are ramps, not steps: at 50 Hz about ramp / PERIOD steps each
+    assert len(up) >= ramp / PERIOD - 3 and len(down) >= ramp / PERIOD - 3, (len(up), len(down))
+    for i in range(2, len(v)):
+        # always the direction asked for, between zero and the target
+        assert abs(v[i][0] * target[1] - v[i][1] * target[0]) <= 1e-12 and v[i][2] == 0.0
+        assert -1e-12 <= v[i][0] <= target[0] + 1e-12
+        dt = (t[i - 1] - t[i - 2]) / NS_PER_S
+        assert abs(v[i][0] - v[i - 1][0]) <= accel * dt * (1 + 1e-9) + 1e-12, i
+    assert all(v[i + 1][0] >= v[i][0] - 1e-12 for i in range(full[0]))
+    assert all(v[i + 1][0] <= v[i][0] + 1e-12 for i in range(full[-1], len(v) - 1))
 
 
 def test_twist_stamped(driver, node):
@@ -355,8 +367,9 @@ def test_sim_time_timeout_and_stream_follow_the_clock(driver, node, namespace):
         clock.publish(Clock(clock=Time(sec=sec, nanosec=nsec)))
 
     t_ns = 100 * NS_PER_S
-    tick(t_ns)
-    time.sleep(0.2)
+    for _ in range(20):  # the time source's subscription is best effort: say it often
+        tick(t_ns)
+        time.sleep(0.01)
     w = KIN.inverse(0.2, 0.0, 0.1)
     d.send(0.2, 0.0, 0.1)
     assert d.wait_wheels(w) is not None  # at once, whatever the clock
@@ -373,7 +386,8 @@ def test_sim_time_timeout_and_stream_follow_the_clock(driver, node, namespace):
     with d.wheels.cond:
         msgs = list(d.wheels.messages)
     assert 0.4 / PERIOD - 3 <= len(msgs) <= 0.4 / PERIOD + 2
-    assert all(np.allclose(m.data, w, rtol=0, atol=1e-12) for m in msgs)
+    assert all(np.allclose(m.data, w, rtol=0, atol=1e-12) for m in msgs), \
+        [list(m.data) for m in msgs]
     # past the timeout in simulated time: zeros
     for _ in range(20):
         t_ns += 10_000_000
