@@ -164,6 +164,27 @@ def finite(messages):
     return True
 
 
+def assert_no_jump(driver, twist, gaps=()):
+    """
+    Assert all outputs finite, and no pose faster than the twist from the one before.
+
+    gaps: (from_ns, to_ns) intervals of feedback that are not integrated (no motion).
+    """
+    with driver.odom.cond:
+        msgs = list(driver.odom.messages)
+    assert finite(msgs) and finite(driver.wheels.messages)
+    speed = math.hypot(twist[0], twist[1])
+    for a, b in zip(msgs, msgs[1:]):
+        ta, tb = _ns(a.header.stamp), _ns(b.header.stamp)
+        dt = (tb - ta - sum(hi - lo for lo, hi in gaps if ta <= lo and hi <= tb)) / NS_PER_S
+        (xa, ya, _), (xb, yb, _) = pose(a), pose(b)
+        assert math.hypot(xb - xa, yb - ya) <= speed * dt * (1 + 1e-9) + 1e-12
+
+
+def _ns(stamp):
+    return stamp.sec * NS_PER_S + stamp.nanosec
+
+
 # Fixtures --------------------------------------------------------------------------------
 
 @pytest.fixture(scope='module')
@@ -302,10 +323,6 @@ def test_body_velocity_limits_scale_all_axes(driver):
     assert d.wait_wheels(KIN.inverse(0.025, -0.0125, 1.0), tol=1e-12) is not None
     d.send(0.15, 0.05, 0.5)  # within every limit: as asked
     assert d.wait_wheels(KIN.inverse(0.15, 0.05, 0.5)) is not None
-
-
-def _ns(stamp):
-    return stamp.sec * NS_PER_S + stamp.nanosec
 
 
 def test_body_acceleration_limit_ramps(driver, node):
@@ -642,16 +659,7 @@ def test_every_bad_input_counted_no_crash_no_nan_no_jump(driver, diag):
     assert_pose(at_gap, closed_form(*twist, 0.5), 50, 1.0)
     assert_pose(last, closed_form(*twist, 0.5, *pose(at_gap)), 100, 1.0)
     # no jump anywhere: between any two poses, no faster than the twist (the gap: no motion)
-    with d.odom.cond:
-        msgs = list(d.odom.messages)
-    assert finite(msgs) and finite(d.wheels.messages)
-    speed = math.hypot(twist[0], twist[1])
-    for a, b in zip(msgs, msgs[1:]):
-        (xa, ya, _), (xb, yb, _) = pose(a), pose(b)
-        dt = stamp_to_sec(b.header.stamp) - stamp_to_sec(a.header.stamp)
-        if dt > 1.0:
-            dt -= 2.0  # across the gap: its 2 s are not integrated
-        assert math.hypot(xb - xa, yb - ya) <= speed * dt * (1 + 1e-9) + 1e-12
+    assert_no_jump(d, twist, gaps=[(gap_start - 2 * NS_PER_S, gap_start)])
     expected = {'nan_command': 3, 'joint_names': 2, 'array_lengths': 2, 'nan_feedback': 2,
                 'stamp_not_increasing': 2, 'feedback_gap': 1}
     status = diagnostics(diag, d.name,
@@ -691,14 +699,7 @@ def test_huge_and_implausible_input(driver, diag):
     last = d.odom_at(t_ns)
     # 41 intervals, of which the reset's and the absurd one's are not integrated
     assert_pose(last, closed_form(*twist, 0.39), 41, 1.0)
-    with d.odom.cond:
-        msgs = list(d.odom.messages)
-    assert finite(msgs) and finite(d.wheels.messages)
-    speed = math.hypot(twist[0], twist[1])
-    for a, b in zip(msgs, msgs[1:]):
-        (xa, ya, _), (xb, yb, _) = pose(a), pose(b)
-        dt = stamp_to_sec(b.header.stamp) - stamp_to_sec(a.header.stamp)
-        assert math.hypot(xb - xa, yb - ya) <= speed * dt * (1 + 1e-9) + 1e-12
+    assert_no_jump(d, twist)
     status = diagnostics(diag, d.name, lambda v: v['bad_input_count'] >= 2)
     assert status is not None
     assert status['bad_input.implausible_feedback'] == 2, status

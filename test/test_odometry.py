@@ -265,39 +265,38 @@ def _stream(n=200, dt=0.01):
     return [5.0 + dt * i for i in range(n + 1)]
 
 
-def test_repeated_stamp_not_integrated():
+def _with_one_more(index, stamp_of, q_offset):
+    """
+    Play a stream of constant twist with one extra sample after sample `index`.
+
+    The extra one has the stamp stamp_of(times) and positions off by q_offset: it must be
+    refused as not increasing, leave the pose as it was, and the stream must end where the
+    stream without it ends.
+    """
     twist = (0.3, 0.2, 0.9)
     w = KIN.inverse(*twist)
     ref, odo = WheelOdometry(KIN), WheelOdometry(KIN)
     times = _stream()
     feed(ref, twist, times)
     for i, t in enumerate(times):
-        q = w * (t - times[0])
-        assert odo.update(t, list(q), list(w)) is None
-        if i == 50:  # the same stamp again, with other data: ignored, no jump
+        assert odo.update(t, list(w * (t - times[0])), list(w)) is None
+        if i == index:
             before = pose_of(odo)
-            assert odo.update(t, list(q + 5.0), list(w)) == WheelOdometry.STAMP_NOT_INCREASING
+            extra = stamp_of(times)
+            q = w * (extra - times[0]) + q_offset
+            assert odo.update(extra, list(q), list(w)) == WheelOdometry.STAMP_NOT_INCREASING
             assert pose_of(odo) == before
     assert_pose(odo, pose_of(ref), len(times))
+
+
+def test_repeated_stamp_not_integrated():
+    """The same stamp again, with other data: ignored, no jump."""
+    _with_one_more(50, lambda times: times[50], 5.0)
 
 
 def test_out_of_order_stamp_not_integrated():
     """One stale message (a stamp behind the last): dropped, the stream goes on unharmed."""
-    twist = (0.3, 0.2, 0.9)
-    w = KIN.inverse(*twist)
-    ref, odo = WheelOdometry(KIN), WheelOdometry(KIN)
-    times = _stream()
-    feed(ref, twist, times)
-    for i, t in enumerate(times):
-        q = w * (t - times[0])
-        assert odo.update(t, list(q), list(w)) is None
-        if i == 80:
-            before = pose_of(odo)
-            stale = times[75]
-            assert odo.update(stale, list(w * (stale - times[0])), list(w)) == \
-                WheelOdometry.STAMP_NOT_INCREASING
-            assert pose_of(odo) == before
-    assert_pose(odo, pose_of(ref), len(times))
+    _with_one_more(80, lambda times: times[75], 0.0)
 
 
 def test_clock_going_back_restarts_without_jump():
