@@ -550,6 +550,12 @@ def test_diagnostics_content(driver, diag):
     time.sleep(D['feedback_timeout'])
     status = diagnostics(diag, d.name, lambda v: v['feedback_age'] > D['feedback_timeout'])
     assert status is not None and status['_level'] == DiagnosticStatus.WARN
+    # at 1 Hz
+    with diag.cond:
+        stamps = [_ns(m.header.stamp) / NS_PER_S for m in diag.messages
+                  if any(st.name == d.name for st in m.status)]
+    assert len(stamps) >= 2
+    assert np.diff(stamps) == pytest.approx(np.ones(len(stamps) - 1), abs=0.1)
 
 
 # Parameters ------------------------------------------------------------------------------
