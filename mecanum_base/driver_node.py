@@ -42,6 +42,7 @@ class MecanumDriver(Node):
         self.last_cmd_time = None      # arrival of the last good cmd_vel, node clock
         self.last_send_time = self.get_clock().now()
         self.last_feedback_time = None
+        self._epoch_ns = None          # stamp of the first feedback [ns]
         self.odometry = None
         self.command_timer = None
         self.p = declare_schema(self, DRIVER, self._configure)
@@ -170,7 +171,12 @@ class MecanumDriver(Node):
         now = self.get_clock().now()
         if stamp.sec == 0 and stamp.nanosec == 0:
             stamp = now.to_msg()
-        reason = self.odometry.update(stamp_to_sec(stamp), positions, velocities)
+        # Seconds since the first feedback: epoch seconds (1.8e9) as doubles are only good
+        # to 0.2 us, which would show in every interval.
+        t_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        if self._epoch_ns is None:
+            self._epoch_ns = t_ns
+        reason = self.odometry.update((t_ns - self._epoch_ns) * 1e-9, positions, velocities)
         self.last_feedback_time = now
         if reason is not None:
             text = reason.replace('_', ' ')

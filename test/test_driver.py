@@ -471,6 +471,24 @@ def test_odometry_against_the_closed_form(driver, positions, velocities):
         stamp_to_sec(o.header.stamp) for o in d.odom.messages)
 
 
+def test_unstamped_feedback_is_stamped_on_arrival(driver, node):
+    """A JointState with a zero stamp: the driver's clock at arrival stands in for it."""
+    d = driver()
+    twist = (0.2, 0.0, 0.4)
+    w = KIN.inverse(*twist)
+    before = node.node.get_clock().now().nanoseconds
+    for _ in range(11):
+        d.feedback(0, None, w)
+        time.sleep(0.01)
+    assert d.odom.wait_count(11)
+    after = node.node.get_clock().now().nanoseconds
+    first, last = d.odom.messages[0], d.odom.messages[-1]
+    assert before <= _ns(first.header.stamp) <= _ns(last.header.stamp) <= after
+    # integrated over the arrival times, exactly as if they had been the stamps
+    elapsed = (_ns(last.header.stamp) - _ns(first.header.stamp)) / NS_PER_S
+    assert_pose(last, closed_form(*twist, elapsed), 10, 1.0)
+
+
 def test_odometry_message_fields_and_reset(driver, node):
     d = driver()
     twist = (0.2, 0.1, -0.5)
