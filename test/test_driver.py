@@ -510,7 +510,10 @@ def test_odometry_message_fields_and_reset(driver, node):
     assert r is not None and r.success, r
     t_ns = stamps[-1] + 10_000_000
     w = KIN.inverse(*twist)
-    d.feedback(t_ns, w * ((t_ns - T0_NS) / NS_PER_S), w)
+    # other joints in the message too (a joint_state_broadcaster's): ours are picked by name
+    q = np.append(w * ((t_ns - T0_NS) / NS_PER_S), 7.0)
+    d.feedback(t_ns, q, np.append(w, -3.0), order=[4, 2, 0, 3, 1],
+               names=JOINTS + ['arm_joint'])
     m = d.odom_at(t_ns)
     assert m is not None
     assert_pose(m, closed_form(*twist, 0.01), 1, 1.0)
