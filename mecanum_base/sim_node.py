@@ -102,6 +102,7 @@ class MecanumSim(Node):
             self.sim.set_setpoint([0.0] * 4)  # the ESC failsafe
             self.last_command = None
             self.watchdog_trips += 1
+            self.get_logger().info('no wheel_commands for %g s: setpoints to zero' % timeout)
 
     def _stamp(self):
         """Return the simulated time as a stamp: /clock's when owning time, else the node's."""
