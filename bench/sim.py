@@ -78,12 +78,14 @@ def pure_model(seconds):
     return fast_rate, general_rate, rk4_rate, gap
 
 
+AS_FAST_AS_POSSIBLE = {'publish_clock': True, 'real_time_factor': 0.0, 'feedback_rate': 100.0}
+
+
 def node_rtf(test, seconds):
     """Real-time factor of mecanum_sim at real_time_factor 0, feedback 100 Hz."""
     ns = '/bench_sim_%d' % os.getpid()
     clock = test.collect(Clock, '/clock', depth=1000)
-    sim = NodeProcess('mecanum_sim', namespace=ns, params={
-        'publish_clock': True, 'real_time_factor': 0.0, 'feedback_rate': 100.0})
+    sim = NodeProcess('mecanum_sim', namespace=ns, params=AS_FAST_AS_POSSIBLE)
     try:
         assert clock.wait_count(10, timeout=20.0), sim.output()
         time.sleep(1.0)  # past the start-up
@@ -103,8 +105,7 @@ def node_rtf_reported(test, seconds):
     """Measure the same from the sim's own /diagnostics, with nobody on /clock."""
     ns = '/bench_sim_diag_%d' % os.getpid()
     diags = test.collect(DiagnosticArray, '/diagnostics', depth=100)
-    sim = NodeProcess('mecanum_sim', namespace=ns, params={
-        'publish_clock': True, 'real_time_factor': 0.0, 'feedback_rate': 100.0})
+    sim = NodeProcess('mecanum_sim', namespace=ns, params=AS_FAST_AS_POSSIBLE)
     try:
         assert diagnostics(diags, ns + '/mecanum_sim', timeout=20.0) is not None, sim.output()
         time.sleep(seconds + 1.0)
