@@ -32,9 +32,13 @@ def test_node(rclpy_context):
 
 @pytest.fixture
 def namespace(request):
-    """Give this test a namespace of its own, so that no two tests hear each other."""
+    """
+    Give this test a namespace of its own, so that no two tests hear each other.
+
+    The process id is in it too: two runs that share a domain by mistake still do not.
+    """
     name = ''.join(c if c.isalnum() else '_' for c in request.node.name)[:40]
-    return '/t%d_%s' % (next(_namespaces), name)
+    return '/t%d_%d_%s' % (os.getpid(), next(_namespaces), name)
 
 
 @pytest.fixture
