@@ -5,7 +5,6 @@ import math
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TransformStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
-import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -39,9 +38,10 @@ class MecanumDriver(Node):
         self.saturations = 0
         self.target = _ZERO            # the last good cmd_vel, ROS frame
         self.commanded = _ZERO         # the twist the wheels were last commanded
-        self.last_cmd_time = None      # arrival of the last good cmd_vel, node clock
-        self.last_send_time = self.get_clock().now()
-        self.last_feedback_time = None
+        self.last_cmd_ns = None        # arrival of the last good cmd_vel, node clock [ns]
+        self.last_send_ns = self.get_clock().now().nanoseconds
+        self._wheel_msg = Float64MultiArray()
+        self.last_feedback_ns = None
         self._epoch_ns = None          # stamp of the first feedback [ns]
         self.odometry = None
         self.command_timer = None
@@ -95,35 +95,31 @@ class MecanumDriver(Node):
         if not all(math.isfinite(c) for c in v):
             self.bad('nan_command', 'cmd_vel with a NaN or infinite value %r' % (v,))
             return
-        with np.errstate(over='ignore', invalid='ignore'):
-            overflow = not np.all(np.isfinite(self.kinematics.inverse(*v)))
-        if overflow:
-            # finite, but wheel speeds beyond floating point: the same direction, slower (it
-            # is desaturated anyway)
-            peak = max(abs(c) for c in v)
-            v = tuple(c / peak for c in v)
         self.target = v
-        self.last_cmd_time = self.get_clock().now()
+        self.last_cmd_ns = self.get_clock().now().nanoseconds
         self._send_wheel_commands()
 
     def _send_wheel_commands(self):
         """Command the wheels now: limits, inverse kinematics, desaturation (steady stream)."""
         now = self.get_clock().now()
-        dt = (now - self.last_send_time).nanoseconds * 1e-9
-        self.last_send_time = now
+        now_ns = now.nanoseconds
+        dt = (now_ns - self.last_send_ns) * 1e-9
+        self.last_send_ns = now_ns
         timeout = self.p['cmd_vel_timeout']
         target = self.target
-        if self.last_cmd_time is None:
+        if self.last_cmd_ns is None:
             target = _ZERO
         elif timeout > 0.0:
-            age = (now - self.last_cmd_time).nanoseconds * 1e-9
+            age = (now_ns - self.last_cmd_ns) * 1e-9
             if not 0.0 <= age <= timeout:  # too old, or the clock went back: unknown age
                 target = _ZERO
         twist, _ = self.limiter.limit(target, self.commanded, dt)
+        peak = max(map(abs, twist))
+        if peak > 1e100:
+            # Finite, but wheel speeds could overflow: keep the direction, in numbers the
+            # kinematics can hold (desaturation slows it down anyway).
+            twist = [c / peak for c in twist]
         wheels, scale = desaturate(self.kinematics.inverse(*twist), self.p['max_wheel_speed'])
-        if not np.all(np.isfinite(wheels)):  # cannot happen from a finite target; be sure
-            self.bad('nan_command', 'wheel speeds %r not finite; commanding zero' % (wheels,))
-            wheels, twist, scale = np.zeros(4), _ZERO, 1.0
         if scale < 1.0:
             self.saturations += 1
             twist = [c * scale for c in twist]
@@ -131,7 +127,8 @@ class MecanumDriver(Node):
             self.odometry.pose.update_from_twist(*self.commanded, dt)
             self._publish_odometry(now.to_msg())
         self.commanded = tuple(twist)
-        self.wheel_pub.publish(Float64MultiArray(data=wheels.tolist()))
+        self._wheel_msg.data = wheels.tolist()
+        self.wheel_pub.publish(self._wheel_msg)
 
     # Feedback --------------------------------------------------------------------------
 
@@ -177,7 +174,7 @@ class MecanumDriver(Node):
         if self._epoch_ns is None:
             self._epoch_ns = t_ns
         reason = self.odometry.update((t_ns - self._epoch_ns) * 1e-9, positions, velocities)
-        self.last_feedback_time = now
+        self.last_feedback_ns = now.nanoseconds
         if reason is not None:
             text = reason.replace('_', ' ')
             self.bad(reason, 'wheel_states: %s at t=%.3f' % (text, stamp_to_sec(stamp)))
@@ -221,12 +218,12 @@ class MecanumDriver(Node):
     def _publish_diagnostics(self):
         now = self.get_clock().now()
 
-        def age(t):
-            return (now - t).nanoseconds * 1e-9 if t is not None else -1.0
+        def age(t_ns):
+            return (now.nanoseconds - t_ns) * 1e-9 if t_ns is not None else -1.0
 
         values = {
-            'command_age': age(self.last_cmd_time),
-            'feedback_age': age(self.last_feedback_time),
+            'command_age': age(self.last_cmd_ns),
+            'feedback_age': age(self.last_feedback_ns),
             'slip_residual': float(self.odometry.slip),
             'saturation_count': self.saturations,
             'bad_input_count': self.bad.total,
