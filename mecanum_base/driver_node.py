@@ -79,8 +79,12 @@ class MecanumDriver(Node):
             self.odometry.restart()
         self.joint_names = list(p['wheel_joint_names'])
         self._joint_index = {}
-        self._pose_cov = _diagonal(p['pose_covariance_diagonal'])
-        self._twist_cov = _diagonal(p['twist_covariance_diagonal'])
+        # One Odometry message, filled in place per feedback: what does not change is set here.
+        odom = self._odom_msg = Odometry()
+        odom.header.frame_id = p['odom_frame_id']
+        odom.child_frame_id = p['base_frame_id']
+        odom.pose.covariance = _diagonal(p['pose_covariance_diagonal'])
+        odom.twist.covariance = _diagonal(p['twist_covariance_diagonal'])
         period = 1.0 / p['command_rate']
         if self.command_timer is None or self.command_timer.timer_period_ns != int(period * 1e9):
             if self.command_timer is not None:
@@ -182,20 +186,15 @@ class MecanumDriver(Node):
         self._publish_odometry(stamp)
 
     def _publish_odometry(self, stamp):
-        pose = self.odometry.pose
-        msg = Odometry()
+        pose, msg = self.odometry.pose, self._odom_msg
         msg.header.stamp = stamp
-        msg.header.frame_id = self.p['odom_frame_id']
-        msg.child_frame_id = self.p['base_frame_id']
         msg.pose.pose.position.x = float(pose.x)
         msg.pose.pose.position.y = float(pose.y)
         q = msg.pose.pose.orientation
         q.x, q.y, q.z, q.w = pose.quaternion
-        msg.pose.covariance = self._pose_cov
         msg.twist.twist.linear.x = float(pose.vx)
         msg.twist.twist.linear.y = float(pose.vy)
         msg.twist.twist.angular.z = float(pose.wz)
-        msg.twist.covariance = self._twist_cov
         self.odom_pub.publish(msg)
         if self.tf_pub is not None and self.p['publish_tf']:
             t = TransformStamped()
