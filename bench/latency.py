@@ -25,6 +25,7 @@ sys.path.insert(0, os.path.join(REPO, 'test'))
 
 from geometry_msgs.msg import Twist  # noqa: E402
 from harness import NodeProcess, ros_env, TestNode, wait_until  # noqa: E402
+from mecanum_base.ros_common import make_executor  # noqa: E402
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
@@ -222,7 +223,9 @@ def main():
     args = ap.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     rclpy.init()
-    test = TestNode('bench_latency')
+    # The bench's own node spins as the package's do, so that it adds as little as it can
+    # to both the driver's figures and the floor's.
+    test = TestNode('bench_latency', executor=make_executor())
     rows, cpu_rows = [], []
     try:
         for executor in args.executors.split(','):

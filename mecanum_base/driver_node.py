@@ -100,12 +100,14 @@ class MecanumDriver(Node):
             self.bad('nan_command', 'cmd_vel with a NaN or infinite value %r' % (v,))
             return
         self.target = v
-        self.last_cmd_ns = self.get_clock().now().nanoseconds
-        self._send_wheel_commands()
-
-    def _send_wheel_commands(self):
-        """Command the wheels now: limits, inverse kinematics, desaturation (steady stream)."""
         now = self.get_clock().now()
+        self.last_cmd_ns = now.nanoseconds
+        self._send_wheel_commands(now)
+
+    def _send_wheel_commands(self, now=None):
+        """Command the wheels now: limits, inverse kinematics, desaturation (steady stream)."""
+        if now is None:
+            now = self.get_clock().now()
         now_ns = now.nanoseconds
         dt = (now_ns - self.last_send_ns) * 1e-9
         self.last_send_ns = now_ns
@@ -117,7 +119,8 @@ class MecanumDriver(Node):
             age = (now_ns - self.last_cmd_ns) * 1e-9
             if not 0.0 <= age <= timeout:  # too old, or the clock went back: unknown age
                 target = _ZERO
-        twist, _ = self.limiter.limit(target, self.commanded, dt)
+        twist = self.limiter.limit(target, self.commanded, dt)[0] if self.limiter.active \
+            else target
         peak = max(map(abs, twist))
         if peak > 1e100:
             # Finite, but wheel speeds could overflow: keep the direction, in numbers the

@@ -25,6 +25,9 @@ class TwistLimiter:
     def __init__(self, max_velocity=(0.0, 0.0, 0.0), max_acceleration=(0.0, 0.0, 0.0)):
         self.max_velocity = tuple(max_velocity)
         self.max_acceleration = tuple(max_acceleration)
+        # Whether any limit is on: limit() with none on returns its target as it is.
+        self.active = any(0.0 < lim < math.inf
+                          for lim in self.max_velocity + self.max_acceleration)
 
     def limit(self, target, previous, dt):
         """

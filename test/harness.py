@@ -160,9 +160,9 @@ class TestNode:
 
     __test__ = False  # not a pytest class
 
-    def __init__(self, name='mecanum_test'):
+    def __init__(self, name='mecanum_test', executor=None):
         self.node = Node(name)
-        self.executor = SingleThreadedExecutor()
+        self.executor = executor if executor is not None else SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self._stop = False
         self.thread = threading.Thread(target=self._spin, daemon=True)

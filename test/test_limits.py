@@ -31,6 +31,9 @@ def test_off_by_default():
     lim = TwistLimiter()
     v, limited = lim.limit((3.0, -2.0, 9.0), (0.0, 0.0, 0.0), 0.02)
     assert tuple(v) == (3.0, -2.0, 9.0) and not limited
+    assert not lim.active  # the driver skips an inactive limiter
+    assert TwistLimiter(max_acceleration=(0.0, 0.0, 1.0)).active
+    assert not TwistLimiter(max_velocity=(0.0, float('inf'), 0.0)).active
 
 
 @given(twists, limits)
