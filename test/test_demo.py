@@ -1,0 +1,74 @@
+"""
+The main job, as a user runs it: the installed mecanum_demo, start to end and on Ctrl-C.
+
+The demo starts mecanum_sim and mecanum_driver itself; the test only reads what it prints.
+The sim's base rolls without slip and the driver integrates the same wheel motion exactly,
+so odometry and truth agree to rounding: the summary's error is bounded well below the
+issue's 0.5 % of the distance.
+"""
+
+import os
+import re
+import signal
+import subprocess
+import time
+
+from harness import LIB_DIR, ros_env, wait_until
+
+DEMO = os.path.join(LIB_DIR, 'mecanum_demo')
+SEGMENTS = ('forward', 'sideways', 'rotation', 'combined')
+
+
+def _processes_with(text):
+    """Pids of the processes whose command line holds text."""
+    pids = []
+    for pid in filter(str.isdigit, os.listdir('/proc')):
+        try:
+            with open('/proc/%s/cmdline' % pid, 'rb') as f:
+                if text.encode() in f.read():
+                    pids.append(int(pid))
+        except OSError:
+            pass
+    return pids
+
+
+def _start(namespace, *args):
+    return subprocess.Popen([DEMO, '--namespace', namespace] + list(args),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env=ros_env(), stdin=subprocess.DEVNULL)
+
+
+def test_demo_drives_the_path_and_prints_odometry_against_truth(tmp_path, namespace):
+    plot = tmp_path / 'path.png'
+    demo = _start(namespace, '--speed', '10', '--plot', str(plot))
+    out, _ = demo.communicate(timeout=120)
+    assert demo.returncode == 0, out
+    rows = [line for line in out.splitlines() if re.match(r'\s*\d+\.\d\s+[a-z]+\s', line)]
+    assert {r.split()[1] for r in rows} >= set(SEGMENTS), out
+    m = re.search(r'travelled ([\d.]+) m; final odometry error ([\d.]+) mm \(([\d.]+) %', out)
+    assert m, out
+    travelled, error_mm, percent = (float(g) for g in m.groups())
+    # The path: 1.2 m forward, 1.2 m sideways, 0 m turning on the spot, and an arc of
+    # 6 s at 0.25 m/s = 1.5 m; the ramps of the ESC loops shorten each a little.
+    assert 3.0 < travelled < 4.0, out
+    assert percent < 0.5 and error_mm < 1.0, out
+    with open(plot, 'rb') as f:
+        assert f.read(8) == b'\x89PNG\r\n\x1a\n'
+    assert not _processes_with(namespace), 'the demo left its nodes running'
+
+
+def test_demo_stops_cleanly_on_ctrl_c(namespace):
+    demo = _start(namespace, '--speed', '1')
+    lines = []
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:  # wait for the first report: everything runs
+        line = demo.stdout.readline()
+        lines.append(line)
+        if re.match(r'\s*\d+\.\d\s+forward', line):
+            break
+    assert wait_until(lambda: len(_processes_with(namespace)) >= 3, 10.0), ''.join(lines)
+    demo.send_signal(signal.SIGINT)
+    out, _ = demo.communicate(timeout=20)
+    assert demo.returncode == 0, ''.join(lines) + out
+    assert 'summary:' in out and 'Traceback' not in out, out
+    assert wait_until(lambda: not _processes_with(namespace), 10.0), 'nodes left running'
