@@ -28,6 +28,7 @@ from harness import NodeProcess, ros_env, TestNode, wait_until  # noqa: E402
 from mecanum_base.ros_common import make_executor  # noqa: E402
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
+from report import header  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
@@ -255,11 +256,7 @@ def write(args, rows, cpu_rows):
     cmd = 'bash bench/run latency.py'
     if args.samples != 2000:
         cmd += ' --samples %d' % args.samples
-    lines = [
-        '# mecanum_driver latency and CPU against a bare rclpy relay',
-        '',
-        'Produced by `%s` on %s (%d cores), %s.' % (
-            cmd, os.uname().machine, os.cpu_count(), time.strftime('%Y-%m-%d')),
+    lines = header('mecanum_driver latency and CPU against a bare rclpy relay', cmd) + [
         'Latency: cmd_vel published by the bench process -> wheel_commands received back '
         '(two hops between processes); the relay does the same two hops with no work between.',
         'Target: median within 1.3x of the relay, p99 within 2x.',

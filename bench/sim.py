@@ -29,6 +29,7 @@ from mecanum_base.ros_common import stamp_to_sec  # noqa: E402
 from mecanum_base.simulated_base import SimulatedBase  # noqa: E402
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
+from report import header  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 
 TWIST = (0.4, 0.2, 0.5)  # every mode moves; the ESCs stay unsaturated after the start
@@ -145,11 +146,7 @@ def main():
           '/diagnostics)' % (rtf, received, reported), flush=True)
     cmd = 'bash bench/run sim.py' + (' --seconds %g' % args.seconds
                                      if args.seconds != 3.0 else '')
-    lines = [
-        '# mecanum_sim speed',
-        '',
-        'Produced by `%s` on %s (%d cores), %s.' % (
-            cmd, os.uname().machine, os.cpu_count(), time.strftime('%Y-%m-%d')),
+    lines = header('mecanum_sim speed', cmd) + [
         'Pure model: ESCs + exact ZOH model + true pose, one robot, physics_rate 1 kHz; the '
         'baseline is the same step with RK4 instead of the exact discretization, same run.',
         '',
