@@ -14,7 +14,21 @@ else
   requirements="$repo/scripts/requirements-ros.txt $repo/scripts/requirements-dev.txt"
   venv_flags=
 fi
-python=${PYTHON:-python3}
+# The ROS 2 Jazzy wheels are built for Python 3.10-3.13; a sourced ROS uses the system's.
+pick_python() {
+  local p
+  for p in python3 python3.12 python3.13 python3.11 python3.10; do
+    if command -v "$p" >/dev/null && "$p" -c 'import sys; sys.exit(not (3, 10) <= sys.version_info[:2] <= (3, 13))'; then
+      echo "$p"; return
+    fi
+  done
+  echo "mecanum_base: needs Python 3.10-3.13 (python3 is $(python3 --version 2>&1))" >&2
+  return 1
+}
+if [ -n "${PYTHON:-}" ]; then python=$PYTHON
+elif [ "${ROS_DISTRO:-}" = jazzy ]; then python=python3
+else python=$(pick_python)
+fi
 
 # DDS traffic stays on this machine.
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
