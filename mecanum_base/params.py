@@ -160,7 +160,7 @@ SCHEMA = (
           frozenset((SIM,)), non_negative, (0, 100000000)),
     Param('feedback_noise_std', 0.0, 'std of Gaussian noise on wheel velocity feedback [rad/s]',
           frozenset((SIM,)), non_negative, (0.0, 1.0e3)),
-    Param('noise_seed', 0, 'seed of the feedback noise', frozenset((SIM,))),
+    Param('noise_seed', 0, 'seed of the feedback noise', frozenset((SIM,)), non_negative),
 )
 
 BY_NAME = {p.name: p for p in SCHEMA}

@@ -82,6 +82,7 @@ def test_config_values_validate_and_equal_the_defaults():
     ('pose_covariance_diagonal', [0.1] * 5), ('pose_covariance_diagonal', [0.1] * 5 + [-1.0]),
     ('twist_covariance_diagonal', [0.1] * 5 + [math.nan]),
     ('mass', 0.0), ('physics_rate', math.inf), ('real_time_factor', -1.0),
+    ('encoder_ticks_per_rev', -1), ('noise_seed', -1),
 ])
 def test_bad_values_refused_with_a_reason(name, value):
     reason = params.BY_NAME[name].validate(value)
