@@ -14,9 +14,11 @@ from mecanum_base.odometry import wrap_angle
 from mecanum_base.params import BY_NAME
 from mecanum_base.ros_common import stamp_to_sec
 from nav_msgs.msg import Odometry
+import numpy as np
 import pytest
 
 D = {name: p.default for name, p in BY_NAME.items()}
+EPS = np.finfo(float).eps
 
 # The paper's motions, ROS frame (vx, vy, wz) and sim seconds; each ends with a stop.
 PAPER_MOTIONS = (
@@ -82,28 +84,69 @@ def _run(launch, test_node, ns, sim_params=None, driver_params=None):
     return odom, truth, wall, simulated
 
 
+def _twist(msg):
+    t = msg.twist.twist
+    return math.hypot(t.linear.x, t.linear.y), t.linear.x, t.linear.y, t.angular.z
+
+
 def _errors(odom, truth):
     """
-    Pair odom and ground_truth by stamp: [(distance, rotation, position error, yaw error)].
+    Pair odom and ground_truth by stamp: [(s, th, position error, yaw error, bounds)].
 
-    distance and rotation are the true path length and total |rotation| up to that stamp,
-    from consecutive ground_truth samples (chords: never more than the true path).
+    s and th, distance and rotation, are the true path length and total |rotation| up to
+    that stamp, from consecutive ground_truth samples (chords: never more than the true
+    path). The bounds, position and yaw, are what the driver's one exponential per feedback
+    interval may differ by from the sim's composition of its physics steps, with rounding
+    (_integration_bound).
     """
     truths = sorted(truth.messages, key=lambda m: stamp_to_sec(m.header.stamp))
-    path, s, th, prev = {}, 0.0, 0.0, None
+    odoms = list(odom.messages)
+    stamps = sorted(stamp_to_sec(o.header.stamp) for o in odoms)
+    interval = max(np.diff(stamps), default=0.0)  # missed messages only make it longer
+    t0 = stamp_to_sec(truths[0].header.stamp)  # at rest until then: no rounding either
+    path, s, th, bend, prev = {}, 0.0, 0.0, 0.0, None
     for m in truths:
         if prev is not None:
             s += math.dist(_xy(prev), _xy(m))
             th += abs(wrap_angle(_yaw(m) - _yaw(prev)))
-        path[stamp_to_sec(m.header.stamp)] = (s, th, m)
+            (v0, vx0, vy0, w0), (v1, vx1, vy1, w1) = _twist(prev), _twist(m)
+            bend += (max(abs(w0), abs(w1)) * math.hypot(vx1 - vx0, vy1 - vy0)
+                     + max(v0, v1) * abs(w1 - w0))
+        t = stamp_to_sec(m.header.stamp)
+        steps = (t - t0) * D['physics_rate'] + 1
+        path[t] = (s, th, m, _integration_bound(interval, bend, steps, math.hypot(*_xy(m))))
         prev = m
     rows = []
-    for o in list(odom.messages):
+    for o in odoms:
         t = stamp_to_sec(o.header.stamp)
         if t in path:
-            s, th, m = path[t]
-            rows.append((s, th, math.dist(_xy(o), _xy(m)), abs(wrap_angle(_yaw(o) - _yaw(m)))))
+            s, th, m, (b_pos, b_yaw) = path[t]
+            rows.append((s, th, math.dist(_xy(o), _xy(m)), abs(wrap_angle(_yaw(o) - _yaw(m))),
+                         b_pos, b_yaw))
     return rows
+
+
+def _integration_bound(interval, bend, steps, size):
+    """
+    Bound odometry minus truth with exact encoders: (position [m], yaw [rad]).
+
+    Both integrate the same wheel angles through the same forward kinematics in SE(2): the
+    sim composes the exponentials of its physics steps, the driver takes one exponential of
+    their sum per feedback interval T. Yaw is the sum of the same increments in both, so
+    they differ by rounding only: 16 ulps of pi per physics step (and per driver interval,
+    fewer). Position: over an interval in which the heading turns by phi(t) from its start
+    to Theta at its end, the composition moves by int (phi(t) - Theta/2) J v(t) dt more
+    (to first order in the angle; it vanishes for a constant twist). With v = mean + dv and
+    wz = mean + dw that is at most T^2/4 |v| max|dw| + T^2/2 max|wz| max|dv|, so at most
+    T^2/2 (|v| |delta wz| + |wz| |delta v|) with the deltas the changes over the interval
+    (`bend` sums them along ground_truth). The deltas are the variations because the
+    twist is monotonic over T: the ESC loop's body modes (eigenvalues -25, -14 and
+    -7.6 +- 9i 1/s with the default parameters) take 40 ms or more, longer than T = 10 ms.
+    Headings agree, so the intervals' errors add up. Plus rounding: 16 ulps of the pose per
+    physics step.
+    """
+    rounding = 16 * EPS * steps
+    return (0.5 * interval ** 2 * bend + rounding * max(1.0, size), rounding * math.pi)
 
 
 def _commanded_path():
@@ -112,7 +155,13 @@ def _commanded_path():
             sum(abs(wz) * t for (_, _, wz), t in PAPER_MOTIONS))
 
 
-def _check(rows, position_bound, yaw_bound, logs=''):
+def _check(rows, position_bound=lambda s, th: 0.0, yaw_bound=lambda s, th: 0.0, logs=''):
+    """
+    Assert each pair within the integration bound plus the given (s, th) -> extra bounds.
+
+    With exact encoders that implies the issue's 0.5 % of the distance travelled: the
+    integration bound is orders of magnitude below it.
+    """
     assert len(rows) > 100, 'too few odom/ground_truth pairs'
     s_end, th_end = max(row[0] for row in rows), max(row[1] for row in rows)
     length, rotation = _commanded_path()
@@ -120,23 +169,16 @@ def _check(rows, position_bound, yaw_bound, logs=''):
     # commands reach the driver late, so the segments blur into each other.
     assert s_end > 0.5 * length and th_end > 0.5 * rotation, (
         'the robot did not drive the path', s_end, th_end, logs)
-    for s, th, e_pos, e_yaw in rows:
-        assert e_pos <= position_bound(s, th), (s, th, e_pos, logs)
-        assert e_yaw <= yaw_bound(s, th), (s, th, e_yaw, logs)
-
-
-def _within_half_a_percent(s, th):
-    return 0.005 * s + 1e-9
-
-
-def _rotation_within_half_a_percent(s, th):
-    return 0.005 * th + 1e-9
+    for s, th, e_pos, e_yaw, b_pos, b_yaw in rows:
+        bound = b_pos + position_bound(s, th)
+        assert e_pos <= bound, (s, th, e_pos, bound, logs)
+        bound = b_yaw + yaw_bound(s, th)
+        assert e_yaw <= bound, (s, th, e_yaw, bound, logs)
 
 
 def test_odometry_follows_the_true_path(launch, test_node, namespace):
     odom, truth, _, _ = _run(launch, test_node, namespace)
-    _check(_errors(odom, truth), _within_half_a_percent, _rotation_within_half_a_percent,
-           odom.logs())
+    _check(_errors(odom, truth), logs=odom.logs())
 
 
 @pytest.mark.parametrize('ticks', [64])
@@ -156,8 +198,8 @@ def test_odometry_with_encoder_quantization_within_its_resolution(
         launch, test_node, namespace, driver_params=FAST,
         sim_params=dict(FAST_SIM, encoder_ticks_per_rev=ticks))
     rows = _errors(odom, truth)
-    _check(rows, lambda s, th: _within_half_a_percent(s, th) + yaw_q * s + trans_q * (2 + th),
-           lambda s, th: _rotation_within_half_a_percent(s, th) + yaw_q, odom.logs())
+    _check(rows, lambda s, th: yaw_q * s + trans_q * (2 + th), lambda s, th: yaw_q,
+           odom.logs())
     assert max(row[3] for row in rows) > 0.01 * yaw_q  # quantization shows
 
 
@@ -169,5 +211,4 @@ def test_sim_time_runs_ten_times_faster(launch, test_node, namespace):
     assert simulated >= sum(d for _, d in PAPER_MOTIONS) + len(PAPER_MOTIONS) * STOP
     # The wall time is about a tenth of the simulated time (generously: from 1/20 to 1/5).
     assert 0.05 * simulated <= wall <= 0.2 * simulated, (wall, simulated)
-    _check(_errors(odom, truth), _within_half_a_percent, _rotation_within_half_a_percent,
-           odom.logs())
+    _check(_errors(odom, truth), logs=odom.logs())

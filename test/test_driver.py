@@ -750,11 +750,9 @@ def test_joint_mapping_changed_at_run_time_no_jump(driver, node):
     first, second = d.odom_at(t1), d.odom_at(t2)
     assert first is not None and second is not None
     assert pose(first) == pose(before)
-    # the next interval is integrated with the new (swapped) mapping
-    moved = KIN.forward(w[[1, 0, 2, 3]]) * 0.01
-    x, y, _ = pose(before)
-    x2, y2, _ = pose(second)
-    assert math.hypot(x2 - x, y2 - y) <= math.hypot(*moved[:2]) * (1 + 1e-9)
+    # the next interval is integrated with the new (swapped) mapping: the twist of the
+    # swapped wheel speeds, held for 0.01 s, from where it was
+    assert_pose(second, closed_form(*KIN.forward(w[[1, 0, 2, 3]]), 0.01, *pose(before)), 1, 1.0)
 
 
 # Process ---------------------------------------------------------------------------------

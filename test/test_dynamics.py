@@ -92,9 +92,10 @@ def test_constant_torque_settles_at_u_over_d():
     T = 20.0
     Ad, Bd = dyn.zoh(T)
     x = Ad @ np.zeros(8) + Bd @ u
-    # The slowest mode decays as exp(-d t / lambda_max(M)).
+    # qd(T) - u/d = -exp(-d M^-1 T) u/d, and d M^-1 is symmetric with its smallest
+    # eigenvalue d / lambda_max(M): the error is at most exp(-d T / lambda_max) |u/d|_2.
     decay = math.exp(-d * T / np.linalg.eigvalsh(dyn.M)[-1])
-    assert np.allclose(x[4:], u / d, rtol=0, atol=decay * np.max(np.abs(u / d)) + 1e-12)
+    assert np.allclose(x[4:], u / d, rtol=0, atol=decay * np.linalg.norm(u / d) + 1e-12)
 
 
 def test_zoh_step_matches_fine_rk4():
@@ -160,8 +161,10 @@ def test_energy_balance_along_a_run():
         dissipated += _dissipation_over_step(sim.dynamics, x, sim.u, sim.h)
         x = np.concatenate([sim.q, sim.qd])
     assert sim.saturated_steps > 0  # the run includes saturated torques
+    # Each step's work and dissipation are exact but for a few ulps of terms no larger
+    # than the totals: 16 ulps per step of work + dissipated.
     scale = work + dissipated
-    assert sim.energy == pytest.approx(work - dissipated, abs=1e-9 * scale)
+    assert sim.energy == pytest.approx(work - dissipated, abs=16 * EPS * 400 * scale)
 
 
 @settings(max_examples=40, deadline=None)
@@ -173,23 +176,32 @@ def test_fast_path_equals_general_path(first, second):
     used = []
     step = fast.step
     fast.step = lambda: (used.append(1), step())
+    p, beyond = slow.p, []  # steps whose PI torque, before anti-windup, is beyond the limit
     for setpoint in (first, second):
         for sim in (fast, slow):
             sim.set_setpoint(setpoint)
         for _ in range(30):
             fast.advance()
             for _ in range(n):
+                e = slow.setpoint - slow.qd
+                u = (p['esc_kp'] + p['esc_ki'] * slow.h) * e + slow.z
+                beyond.append(np.any(np.abs(u) > p['max_wheel_torque']))
                 slow.step()
-    if slow.saturated_steps == 0:
-        assert not used  # unsaturated: every period went the fast way
-    scale = 1.0 + np.max(np.abs(slow.q))
-    assert np.allclose(fast.q, slow.q, rtol=0, atol=1e-9 * scale)
-    assert np.allclose(fast.qd, slow.qd, rtol=0, atol=1e-9 * scale)
-    assert np.allclose(fast.z, slow.z, rtol=0, atol=1e-9)
-    assert np.allclose(fast.u, slow.u, rtol=0, atol=1e-9)
+    if not any(beyond):
+        # Unsaturated: every period went the fast way. (saturated_steps counts clipped
+        # torques only; a step in which the held integrator brings the torque back within
+        # the limit is not linear either, and rightly takes the general path.)
+        assert not used
+    # The same linear steps, associated differently: a few ulps of the state per step,
+    # carried on by a loop that does not amplify them (its modes decay).
+    tol = 8 * EPS * 2 * 30 * n * (1.0 + np.max(np.abs(slow.q)))
+    assert np.allclose(fast.q, slow.q, rtol=0, atol=tol)
+    assert np.allclose(fast.qd, slow.qd, rtol=0, atol=tol)
+    assert np.allclose(fast.z, slow.z, rtol=0, atol=tol)
+    assert np.allclose(fast.u, slow.u, rtol=0, atol=tol)
     assert fast.saturated_steps == slow.saturated_steps
-    assert fast.pose.x == pytest.approx(slow.pose.x, abs=1e-9 * scale)
-    assert fast.pose.yaw == pytest.approx(slow.pose.yaw, abs=1e-9 * scale)
+    assert fast.pose.x == pytest.approx(slow.pose.x, abs=tol)
+    assert fast.pose.yaw == pytest.approx(slow.pose.yaw, abs=tol)
 
 
 def test_fast_path_is_taken_when_unsaturated():
@@ -238,14 +250,17 @@ def test_pose_follows_the_arc_of_a_constant_twist():
     sim.z = sim.p['viscous_friction'] * w  # the torque that holds the speed
     sim.set_setpoint(w)
     T = 4.0
-    sim.advance(int(round(T * sim.p['physics_rate'])))
-    assert np.allclose(sim.qd, w, atol=1e-9)
+    n = int(round(T * sim.p['physics_rate']))
+    sim.advance(n)
+    # The held speed is an exact equilibrium (u = d w): only rounding, 8 ulps a step.
+    assert np.allclose(sim.qd, w, rtol=0, atol=8 * EPS * n * np.max(np.abs(w)))
     vx, vy, wz = v
     th = wz * T  # closed form of the arc in odom
     x = (vx * math.sin(th) + vy * (math.cos(th) - 1.0)) / wz
     y = (vx * (1.0 - math.cos(th)) + vy * math.sin(th)) / wz
-    assert (sim.pose.x, sim.pose.y) == pytest.approx((x, y), abs=1e-9)
-    assert sim.pose.yaw == pytest.approx(th, abs=1e-9)
+    tol = 8 * EPS * n * max(1.0, math.hypot(x, y), th)  # 8 ulps a step, as test_odometry
+    assert (sim.pose.x, sim.pose.y) == pytest.approx((x, y), abs=tol)
+    assert sim.pose.yaw == pytest.approx(th, abs=tol)
 
 
 def test_encoder_quantization_and_seeded_noise():
@@ -259,7 +274,7 @@ def test_encoder_quantization_and_seeded_noise():
     pb, vb, _ = b.feedback()
     tick = 2 * math.pi / ticks
     assert np.all(np.abs(pa - a.q) <= tick / 2 + 1e-12)
-    assert np.allclose(pa / tick, np.round(pa / tick), atol=1e-9)
+    assert np.allclose(pa / tick, np.round(pa / tick), rtol=0, atol=1e-9)
     assert np.array_equal(va, vb) and not np.array_equal(va, a.qd)
     clean = SimulatedBase()
     p, v, _ = clean.feedback()

@@ -6,6 +6,7 @@ known in closed form; the integration is exact for a constant twist, so the only
 allowed is floating-point rounding, bounded here by a few ulps per step.
 """
 
+import cmath
 import math
 
 from hypothesis import given, settings
@@ -157,7 +158,13 @@ def test_euler_drifts_where_the_exponential_does_not():
     ours = math.hypot(odo.x - x, odo.y - y)
     euler = math.hypot(ex - x, ey - y)
     assert ours < step_tol(n, 2.0)
-    assert euler == pytest.approx(math.hypot(vx, vy) * dt, rel=1e-3)
+    # Exactly (v, complex): Euler sums v dt e^(i k th), k < n, th = wz dt, n th = pi, to
+    # -2 v dt / (e^(i th) - 1); the arc is -2 v / (i wz). Their difference has the length
+    # 2 |v| dt |1 / (e^(i th) - 1) - 1 / (i th)| = |v| dt (1 + th^2 / 72 + ...).
+    th = wz * dt
+    gap = 1.0 / (cmath.exp(1j * th) - 1.0) - 1.0 / (1j * th)
+    exact = 2.0 * math.hypot(vx, vy) * dt * abs(gap)
+    assert euler == pytest.approx(exact, abs=step_tol(n, 2.0 * math.hypot(vx, vy) / wz))
     assert euler > 1e9 * ours
 
 
@@ -309,12 +316,12 @@ def test_clock_going_back_restarts_without_jump():
     reasons = feed(odo, twist, [0.01 * i for i in range(101)])
     assert WheelOdometry.STAMP_NOT_INCREASING in reasons
     assert all(r in (None, WheelOdometry.STAMP_NOT_INCREASING) for r in reasons)
-    # the pose went on along the same circle by at most the new timeline's 1 s
-    x, y, yaw = pose_of(odo)
-    expected = closed_form(*twist, 1.0, *before)
-    step = math.hypot(twist[0], twist[1]) * 0.01
-    assert math.hypot(x - expected[0], y - expected[1]) <= 3 * step
-    assert abs(angle_diff(yaw, expected[2])) <= 3 * twist[2] * 0.01
+    # The first sample behind (t = 0) is taken for a stale one; the second (0.01) shows the
+    # clock went back and starts the new interval: the pose goes on along the same circle
+    # for the new timeline's 1 s less that first 0.01 s, to rounding.
+    assert reasons[:2] == [WheelOdometry.STAMP_NOT_INCREASING] * 2
+    assert all(r is None for r in reasons[2:])
+    assert_pose(odo, closed_form(*twist, 0.99, *before), 200)
 
 
 def test_gap_not_integrated():
