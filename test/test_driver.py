@@ -519,6 +519,25 @@ def test_odometry_message_fields_and_reset(driver, node):
     assert_pose(m, closed_form(*twist, 0.01), 1, 1.0)
 
 
+def test_frames_and_covariances_from_parameters(driver, node):
+    """odom_frame_id, base_frame_id and the covariances: from the start and at run time."""
+    pose_cov, twist_cov = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6], [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+    d = driver(odom_frame_id='world_odom', base_frame_id='robot_base',
+               pose_covariance_diagonal=pose_cov, twist_covariance_diagonal=twist_cov)
+    stamps = play(d, (0.1, 0.0, 0.2), 5)
+    m = d.odom_at(stamps[-1])
+    assert m is not None, d.proc.output()
+    assert (m.header.frame_id, m.child_frame_id) == ('world_odom', 'robot_base')
+    np.testing.assert_array_equal(np.reshape(m.pose.covariance, (6, 6)), np.diag(pose_cov))
+    np.testing.assert_array_equal(np.reshape(m.twist.covariance, (6, 6)), np.diag(twist_cov))
+    result = node.set_parameters(d.name, {'odom_frame_id': 'odom', 'base_frame_id': 'base'})
+    assert all(r.successful for r in result), [r.reason for r in result]
+    w = KIN.inverse(0.1, 0.0, 0.2)
+    stamps = play(d, (0.1, 0.0, 0.2), 5, t0_ns=stamps[-1] + 10_000_000, q0=w * 0.06)
+    m = d.odom_at(stamps[-1])
+    assert m is not None and (m.header.frame_id, m.child_frame_id) == ('odom', 'base')
+
+
 def test_open_loop_integrates_the_command(driver, node):
     d = driver(open_loop=True)
     twist = (0.3, 0.1, 0.5)

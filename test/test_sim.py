@@ -19,6 +19,7 @@ from std_msgs.msg import Float64MultiArray
 
 D = {name: p.default for name, p in BY_NAME.items()}
 KIN = MecanumKinematics(D['wheel_radius'], D['half_track_width'], D['half_wheelbase'])
+EPS = np.finfo(float).eps
 
 
 def stamp(msg):
@@ -109,8 +110,10 @@ def test_ground_truth_twist_is_the_forward_kinematics_of_wheel_states(
         assert list(js.name) == D['wheel_joint_names']
         vx, vy, wz = KIN.forward(np.array(js.velocity))
         tw = gt.twist.twist
+        # The same product of the same numbers (the velocities are sent as they are): a
+        # few ulps at most, for a library that sums in another order.
         assert (tw.linear.x, tw.linear.y, tw.angular.z) == pytest.approx(
-            (vx, vy, wz), abs=1e-12)
+            (vx, vy, wz), abs=4 * EPS * max(1.0, np.max(np.abs(js.velocity))))
         moving += abs(vx) > 0.1
     assert moving > 10
     # The true pose moved the way the wheels turned: forward, right, counter-clockwise.
@@ -124,15 +127,24 @@ def test_watchdog_stops_the_wheels(launch, test_node, namespace):
     states = test_node.collect(JointState, namespace + '/wheel_states', depth=1000)
     diags = test_node.collect(DiagnosticArray, '/diagnostics', depth=100)
     pub = _commands(test_node, namespace)
-    w = np.full(4, 10.0)
+    w = np.full(4, 25.0)
+    tmax = D['max_wheel_torque']
+    assert D['esc_kp'] * w[0] > tmax  # the step saturates the ESCs at first
     _send(pub, w, 0.7)
     assert states.wait_for(lambda m: min(m.velocity) > 5.0, timeout=2.0) is not None
-    # No command since: after the timeout the setpoints are zero and the wheels coast to rest.
+    # effort is the torque held: at the limit, exactly, while the ESC saturates
+    assert any(list(m.effort) == [tmax] * 4 for m in list(states.messages)), sim.output()
+    # No command since: after the timeout the setpoints are zero and the wheels come to rest.
     states.clear()
     assert states.wait_for(lambda m: max(abs(v) for v in m.velocity) < 0.05, 5.0) is not None
     values = diagnostics(diags, namespace + '/mecanum_sim',
                          lambda v: v.get('watchdog_trips', 0) >= 1, 10.0)
     assert values is not None and values['watchdog_trips'] == 1
+    assert values['saturated_steps'] > 0, values  # reported in /diagnostics
+    with diags.cond:
+        said = [s.message for m in diags.messages for s in m.status
+                if s.name == namespace + '/mecanum_sim']
+    assert any('saturated' in text for text in said), said
     assert sim.alive(), sim.output()
 
 
@@ -204,7 +216,9 @@ def test_real_time_factor_and_a_new_feedback_rate(launch, test_node, namespace):
                  params={'publish_clock': True, 'real_time_factor': rtf})
     diags = test_node.collect(DiagnosticArray, '/diagnostics', depth=100)
     states = test_node.collect(JointState, namespace + '/wheel_states', depth=2000)
-    # Paced at 10x: never faster than asked (one feedback period of jitter per second).
+    # Paced at 10x: the sim never runs ahead of rtf times the wall clock, so a 1 s window
+    # of the diagnostics can show more than rtf only by catching up a lag left at its
+    # start: 2 / feedback_rate of wall time (two feedback periods at 1x) is allowed for it.
     values = diagnostics(diags, namespace + '/mecanum_sim', lambda v: v['sim_time'] > 2 * rtf,
                          10.0)
     assert values is not None, sim.output()
