@@ -167,6 +167,8 @@ def test_bad_commands_are_counted_and_ignored(launch, test_node, namespace):
     assert 'warn' in sim.output().lower() or 'ignored' in sim.output()
     for m in list(states.messages):
         assert all(math.isfinite(x) for x in list(m.position) + list(m.velocity) + list(m.effort))
+    # 1 s of the good command in all: settled within the 2 % band by then
+    assert predicted_settling_time(w) < 1.0
     assert states.last.velocity == pytest.approx(w, rel=0.02)
     assert sim.alive(), sim.output()
 
