@@ -209,6 +209,11 @@ def test_sim_time_runs_ten_times_faster(launch, test_node, namespace):
     # The sim owns the clock: its time starts at zero.
     assert stamp_to_sec(truth.messages[0].header.stamp) < 10.0
     assert simulated >= sum(d for _, d in PAPER_MOTIONS) + len(PAPER_MOTIONS) * STOP
-    # The wall time is about a tenth of the simulated time (generously: from 1/20 to 1/5).
-    assert 0.05 * simulated <= wall <= 0.2 * simulated, (wall, simulated)
+    # The wall time is about a tenth of the simulated time. Never less: the sim does not run
+    # ahead of rtf times the wall clock, so the simulated time measured here exceeds
+    # rtf * wall only by the sim's lag behind its pace at the start (under 1 s of sim time,
+    # or it re-anchors) and ground_truth's delivery delay then (50 ms of wall is generous):
+    # 1.5 sim seconds in all. Not much more, if the machine keeps up (1/5, generously).
+    rtf = FAST_SIM['real_time_factor']
+    assert (simulated - 1.5) / rtf <= wall <= 0.2 * simulated, (wall, simulated)
     _check(_errors(odom, truth), logs=odom.logs())
