@@ -149,6 +149,8 @@ class MecanumDriver(Node):
             if missing or len(where) != len(names):
                 reason = ('missing joints %s' % missing) if missing else 'repeated joint names'
                 return None, reason
+            if len(self._joint_index) > 32:  # name lists keep changing: do not grow forever
+                self._joint_index.clear()
             found = self._joint_index[key] = [where[n] for n in self.joint_names]
         return found, None
 

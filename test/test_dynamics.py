@@ -2,7 +2,7 @@
 
 import math
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 from mecanum_base.dynamics import expm, kinetic_energy, mass_matrix, WheelDynamics
 from mecanum_base.kinematics import MecanumKinematics, NULL_DIRECTION
 from mecanum_base.simulated_base import SimulatedBase
@@ -170,6 +170,7 @@ def test_energy_balance_along_a_run():
 @settings(max_examples=40, deadline=None)
 @given(st.lists(st.floats(-40.0, 40.0), min_size=4, max_size=4),
        st.lists(st.floats(-40.0, 40.0), min_size=4, max_size=4))
+@example([0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 20.0])  # anti-windup brings u back to the limit
 def test_fast_path_equals_general_path(first, second):
     fast, slow = SimulatedBase(), SimulatedBase()
     n = fast.period_steps
