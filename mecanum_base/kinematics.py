@@ -2,9 +2,10 @@
 Kinematics of the four-Mecanum-wheel O-rectangle base (paper eq. 1-11). Pure numpy.
 
 Frames. The paper has x to the RIGHT and y FORWARD; ROS (REP 103) has x forward, y left.
-A body twist maps as  paper (vx, vy, w) = ROS (-vy, vx, wz); `ros_to_paper` and
-`paper_to_ros` are the only places that mapping is written. Everything else here is in the
-ROS frame.
+A body twist maps as  paper (vx, vy, w) = ROS (-vy, vx, wz) (`ros_to_paper`,
+`paper_to_ros`); J and J+ below are the paper's matrices with that mapping applied, and
+test_kinematics checks them against the paper's own, mapped. Everything else here is in
+the ROS frame.
 
 Wheels, in this order everywhere: 1 front-right, 2 front-left, 3 rear-left, 4 rear-right.
 A wheel's speed is positive when that wheel alone would push the robot forward.
@@ -13,8 +14,6 @@ A wheel's speed is positive when that wheel alone would push the robot forward.
 import math
 
 import numpy as np
-
-WHEELS = ('front_right', 'front_left', 'rear_left', 'rear_right')
 
 # The direction of wheel space that moves the body not at all (the null space of J+).
 NULL_DIRECTION = np.array([1.0, 1.0, -1.0, -1.0]) / 2.0

@@ -90,11 +90,6 @@ def declare_schema(node, role, on_change):
             node.declare_parameter(spec.name, spec.default, descriptor, ignore_override=True)
     started.append(True)
     node.add_post_set_parameters_callback(lambda parameters: on_change())
-    return read_schema(node, specs)
-
-
-def read_schema(node, specs):
-    """Read the current values of the given parameters, {name: value}."""
     return {s.name: node.get_parameter(s.name).value for s in specs}
 
 

@@ -20,12 +20,11 @@ import numpy as np
 from .dynamics import mass_matrix, WheelDynamics
 from .kinematics import MecanumKinematics
 from .odometry import Odometry
-from .params import BY_NAME
+from .params import BY_NAME, for_node, SIM
 
-NAMES = ('wheel_radius', 'half_track_width', 'half_wheelbase', 'mass', 'inertia_z',
-         'wheel_inertia', 'viscous_friction', 'max_wheel_torque', 'esc_kp', 'esc_ki',
-         'physics_rate', 'feedback_rate', 'encoder_ticks_per_rev', 'feedback_noise_std',
-         'noise_seed')
+# The model's parameters: the sim's part of the schema, less what only its node uses.
+NAMES = tuple(p.name for p in for_node(SIM) if p.name not in (
+    'wheel_joint_names', 'command_timeout', 'publish_clock', 'real_time_factor'))
 
 
 class SimulatedBase:
@@ -41,6 +40,7 @@ class SimulatedBase:
         self.saturated_steps = 0      # steps in which at least one torque saturated
         self.steps = 0
         self._time_base = 0.0
+        self.h = 0.0                  # physics step [s], set by configure
         self.p = {}
         self._rng = None
         self.configure(**params)
@@ -100,7 +100,7 @@ class SimulatedBase:
     @property
     def time(self):
         """Return the simulated time since the start [s]."""
-        return self._time_base + self.steps * getattr(self, 'h', 0.0)
+        return self._time_base + self.steps * self.h
 
     def set_setpoint(self, w):
         """Command the four ESCs [rad/s], wheel order."""

@@ -51,6 +51,12 @@ def test_demo_drives_the_path_and_prints_odometry_against_truth(tmp_path, namesp
     # The path: 1.2 m forward, 1.2 m sideways, 0 m turning on the spot, and an arc of
     # 6 s at 0.25 m/s = 1.5 m; the ramps of the ESC loops shorten each a little.
     assert 3.0 < travelled < 4.0, out
+    # The issue asks for 0.5 % of the distance. What the two really differ by: the driver
+    # takes one arc per feedback interval T (10 ms), the sim composes 1 ms steps, which
+    # differ only while the twist changes, by at most T^2/2 sum(|v| |dwz| + |wz| |dv|);
+    # over this path's five changes (|v| <= 0.3 m/s, |wz| <= 0.8 rad/s) that sum is under
+    # 1 m/s, so 0.05 mm. 1 mm leaves room for feedback dropped under load: the bound grows
+    # as T^2, so 1 mm is intervals of 45 ms, four lost messages in a row.
     assert percent < 0.5 and error_mm < 1.0, out
     with open(plot, 'rb') as f:
         assert f.read(8) == b'\x89PNG\r\n\x1a\n'

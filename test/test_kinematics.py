@@ -12,7 +12,7 @@ import math
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from mecanum_base.kinematics import (desaturate, MecanumKinematics, NULL_DIRECTION,
-                                     paper_to_ros, ros_to_paper, WHEELS)
+                                     paper_to_ros, ros_to_paper)
 import numpy as np
 import pytest
 
@@ -64,10 +64,6 @@ def test_frame_mapping():
     assert ros_to_paper(*paper_to_ros(4.0, 5.0, 6.0)) == (4.0, 5.0, 6.0)
     np.testing.assert_array_equal(ros_to_paper_matrix(),
                                   [[0, -1, 0], [1, 0, 0], [0, 0, 1]])
-
-
-def test_wheel_order():
-    assert WHEELS == ('front_right', 'front_left', 'rear_left', 'rear_right')
 
 
 @pytest.mark.parametrize('paper_twist, r_times_w', [
