@@ -51,3 +51,6 @@
     rolling_resistance: 0.01  # rolling resistance across each roller, as a fraction of its normal load (rigid_body, roller_contact)
     center_of_mass: [0.0, 0.0, 0.1]  # centre of mass [x, y in base_link, z height above the floor] [m] (rigid_body, roller_contact)
     actual_wheel_radius_scale: [1.0, 1.0, 1.0, 1.0]  # true radius of each wheel over wheel_radius, wheel order; seen by the sim only
+    initial_pose: [0.0, 0.0, 0.0]  # where the base starts on the floor [x, y, yaw] (read at start-up)
+    # A fleet: names of bases, each under its own namespace; per-robot values as <name>.<parameter>
+    robots: []  # empty: one base, as the node's own (read at start-up)

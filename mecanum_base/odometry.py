@@ -45,9 +45,9 @@ class Odometry:
     def __init__(self):
         self.reset()
 
-    def reset(self):
-        """Pose and twist back to zero."""
-        self.x = self.y = self.yaw = 0.0
+    def reset(self, x=0.0, y=0.0, yaw=0.0):
+        """Pose back to (x, y, yaw) (default zero), twist to zero."""
+        self.x, self.y, self.yaw = float(x), float(y), wrap_angle(float(yaw))
         self.vx = self.vy = self.wz = 0.0
 
     def integrate(self, ux, uy, theta):

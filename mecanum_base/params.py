@@ -87,6 +87,29 @@ def four_radius_scales(v):
     return None
 
 
+def pose_2d(v):
+    """Reason v is refused, or None."""
+    values = list(v)
+    if len(values) != 3 or not all(_finite(x) and abs(x) <= 1.0e6 for x in values):
+        return 'must be 3 finite numbers [x, y, yaw] in m and rad, each at most 1e6 in size'
+    return None
+
+
+def robot_names(v):
+    """Reason v is refused, or None: distinct names that can each be a ROS namespace."""
+    names = list(v)
+    if not all(isinstance(n, str) for n in names):
+        return 'must be a list of strings'
+    if len(set(names)) != len(names):
+        return 'must be distinct names'
+    for n in names:
+        if not (n and (n[0].isalpha() or n[0] == '_')
+                and all(c.isalnum() or c == '_' for c in n)):
+            return ('must be names of letters, digits and _ (not starting with a digit), '
+                    'each a namespace: %r is not' % n)
+    return None
+
+
 def six_non_negative(v):
     """Reason v is refused, or None."""
     values = list(v)
@@ -294,6 +317,14 @@ SCHEMA = (
     Param('actual_wheel_radius_scale', [1.0, 1.0, 1.0, 1.0],
           'true radius of each wheel over wheel_radius, wheel order; seen by the sim only',
           frozenset((SIM,)), four_radius_scales),
+    Param('initial_pose', [0.0, 0.0, 0.0],
+          'where the base starts on the floor: [x, y, yaw] [m, m, rad] in the ground_truth '
+          'frame (read at start-up)', frozenset((SIM,)), pose_2d),
+    # Simulated base: a fleet in one process (fleet.py).
+    Param('robots', [],
+          'names of the bases of a fleet, each under its own namespace (robot1/wheel_states); '
+          "empty: one base, as the node's own (read at start-up)", frozenset((SIM,)),
+          robot_names),
 )
 
 BY_NAME = {p.name: p for p in SCHEMA}

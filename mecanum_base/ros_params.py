@@ -10,15 +10,17 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 from rclpy.parameter import Parameter
 
-from .params import BY_NAME, for_node, refusal
+from .params import for_node, refusal
 
-_READ_ONLY = ('use_stamped_cmd_vel', 'publish_clock')
+_READ_ONLY = ('use_stamped_cmd_vel', 'publish_clock', 'robots', 'initial_pose')
 
 
 def _descriptor(spec):
     """Make the ROS descriptor of a schema entry: its range is the schema's bounds, no other."""
     d = ParameterDescriptor(description=spec.description, read_only=spec.name in _READ_ONLY,
                             additional_constraints=spec.constraints())
+    if spec.default == []:  # an empty list has no ROS type: any list the schema accepts
+        d.dynamic_typing = True
     if spec.bounds is not None:
         lo, hi = spec.bounds
         if isinstance(spec.default, float):
@@ -28,11 +30,16 @@ def _descriptor(spec):
     return d
 
 
-def _as_declared_type(param):
-    """Take an integer where a double is declared (wheel_radius:=1 means 1.0)."""
-    spec = BY_NAME.get(param.name)
+def _as_declared_type(param, spec):
+    """
+    Take an integer where a double is declared (wheel_radius:=1 means 1.0).
+
+    An empty list (`[]` in a parameter file: no ROS type, so not set) is the empty list.
+    """
     if spec is None:
         return param
+    if isinstance(spec.default, list) and param.type_ == Parameter.Type.NOT_SET:
+        return Parameter(param.name, Parameter.Type.STRING_ARRAY, [])
     if isinstance(spec.default, float) and param.type_ == Parameter.Type.INTEGER:
         return Parameter(param.name, Parameter.Type.DOUBLE, float(param.value))
     if (isinstance(spec.default, list) and spec.default and isinstance(spec.default[0], float)
@@ -41,9 +48,14 @@ def _as_declared_type(param):
     return param
 
 
-def declare_schema(node, role, on_change):
+def declare_schema(node, role, on_change, scopes=lambda values: {}):
     """
     Declare the role's parameters from the schema; returns {name: value}.
+
+    scopes(values) -> {prefix: names}: the same schema entries under a prefix, as
+    `<prefix>.<name>` (a fleet's per-robot values), each declared only where it is given at
+    start-up (a parameter file or -p), checked as its entry is; the returned dict holds
+    those too. An override `<prefix>.<other>` of a name not in names is warned about.
 
     A value the schema refuses is refused with its reason, in one wording (params.refusal).
     At start-up every refused value is logged and the node does not start: SystemExit(1)
@@ -52,20 +64,9 @@ def declare_schema(node, role, on_change):
     after every accepted change.
     """
     logger = node.get_logger()
-    specs = for_node(role)
     overrides = getattr(node, '_parameter_overrides', {})  # rclpy keeps --ros-args -p here
-    refused = []
-    for spec in specs:
-        if spec.name in overrides:  # declare_parameter does not run the pre-set callback
-            overrides[spec.name] = _as_declared_type(overrides[spec.name])
-            value = overrides[spec.name].value
-            reason = spec.validate(value)
-            if reason is not None:
-                refused.append(refusal(spec.name, value, reason))
-    if refused:
-        for text in refused:
-            logger.fatal(text + '; not starting')
-        raise SystemExit(1)
+    known = {spec.name: spec for spec in for_node(role)}  # full name -> schema entry
+    _check_overrides(logger, overrides, known)
     # Run time: rclpy checks a value's type and range against the descriptor before the
     # on-set callback sees it, in words of its own. So the schema's check runs first, here;
     # a refused value is swapped for the current one (which passes rclpy's checks) and the
@@ -76,8 +77,8 @@ def declare_schema(node, role, on_change):
         pending.clear()
         out = []
         for p in parameters:
-            p = _as_declared_type(p)
-            spec = BY_NAME.get(p.name)
+            spec = known.get(p.name)
+            p = _as_declared_type(p, spec)
             if spec is not None and node.has_parameter(p.name):
                 reason = spec.validate(p.value)
                 if reason is not None:
@@ -96,7 +97,49 @@ def declare_schema(node, role, on_change):
 
     node.add_pre_set_parameters_callback(pre_set)
     node.add_on_set_parameters_callback(on_set)
-    for spec in specs:
-        node.declare_parameter(spec.name, spec.default, _descriptor(spec))
+    for name, spec in known.items():
+        node.declare_parameter(name, spec.default, _descriptor(spec))
+    values = {name: _value(node, name) for name in known}
+    scoped = {}
+    for prefix, names in scopes(values).items():
+        for name in names:
+            if prefix + '.' + name in overrides:
+                scoped[prefix + '.' + name] = known[name]
+        for full in sorted(overrides):
+            if full.startswith(prefix + '.') and full not in scoped:
+                logger.warning('parameter %s: %s takes no %r; ignored' % (
+                    full, prefix, full[len(prefix) + 1:]))
+    _check_overrides(logger, overrides, scoped)
+    known.update(scoped)
+    for name, spec in scoped.items():
+        node.declare_parameter(name, spec.default, _descriptor(spec))
+        values[name] = _value(node, name)
     node.add_post_set_parameters_callback(lambda parameters: on_change())
-    return {s.name: node.get_parameter(s.name).value for s in specs}
+    return values
+
+
+def _value(node, name):
+    """Return a declared parameter's value (an empty list's, not None)."""
+    value = node.get_parameter(name).value
+    return [] if value is None else value
+
+
+def _check_overrides(logger, overrides, specs):
+    """
+    Check the start-up values of specs ({full name: schema entry}) against the schema.
+
+    Every refused value is logged and the node does not start: SystemExit(1).
+    declare_parameter does not run the pre-set callback, so it is done here.
+    """
+    refused = []
+    for name, spec in specs.items():
+        if name in overrides:
+            overrides[name] = _as_declared_type(overrides[name], spec)
+            value = overrides[name].value
+            reason = spec.validate(value)
+            if reason is not None:
+                refused.append(refusal(name, value, reason))
+    if refused:
+        for text in refused:
+            logger.fatal(text + '; not starting')
+        raise SystemExit(1)

@@ -1,5 +1,14 @@
-"""mecanum_sim: wheel speed commands -> ESCs + a dynamic model -> wheel feedback."""
+"""
+mecanum_sim: wheel speed commands -> ESCs + a dynamic model -> wheel feedback; one base or a fleet.
 
+One base (robots empty): its topics are the node's own (wheel_commands, wheel_states,
+ground_truth). A fleet (robots: [robot1, robot2, ...]): each base's topics under its name
+(robot1/wheel_states), its frames with the prefix robot1/, its values `robot1.<parameter>`
+where given (else the shared ones), its own status on /diagnostics; all stepped together
+on one clock (fleet.Fleet), one /clock.
+"""
+
+import array
 import math
 import time
 
@@ -13,59 +22,164 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from .clock_watch import ClockWatch
+from .fleet import Fleet, PER_ROBOT, SHARED
 from .frames import frame_ids
 from .params import SIM
-from .ros_common import BadInput, diagnostic_status, sole_publisher, started
+from .ros_common import BadInput, diagnostic_status, sole_publisher, started, unchecked
 from .ros_params import declare_schema
 from .ros_runtime import main_for
-from .simulated_base import NAMES, SimulatedBase
 
 _CHUNK = 0.02  # longest a tick computes before the executor gets to run [wall s]
+_WATCH_PERIOD = 0.05  # how often the steady watchdog looks at the node clock [wall s]
+# A robot's own values: the model's, its frames, its start. The rest is the fleet's.
+_OWN = PER_ROBOT + ('tf_frame_prefix', 'odom_frame_id', 'base_frame_id', 'command_timeout',
+                    'wheel_joint_names')
+_TIMING = SHARED + ('real_time_factor',)  # a change of these re-times the tick
+
+
+def _plain(value):
+    """Return a parameter value as the schema holds it (a list, not an array.array)."""
+    return list(value) if isinstance(value, array.array) else value
+
+
+class _Robot:
+    """One base of the node: its topics, its reused messages, what it counts."""
+
+    def __init__(self, node, index, name):
+        self.index, self.name = index, name
+        self.prefix = name + '/' if name else ''
+        self.bad = BadInput(node.get_logger())
+        self.last_command = None   # sim time of the last good command
+        self.watchdog_trips = 0
+        self.status_name = node.get_fully_qualified_name() + (': ' + name if name else '')
+        node.create_subscription(Float64MultiArray, self.prefix + 'wheel_commands',
+                                 self.on_command, 10)
+        self.states_pub = node.create_publisher(JointState, self.prefix + 'wheel_states', 10)
+        self.truth_pub = node.create_publisher(Odometry, self.prefix + 'ground_truth', 10)
+        # Built once and refilled every period, unchecked: the node fills them with its own
+        # floats, and rosidl's per-field checks cost more than the publish itself.
+        self.states = unchecked(JointState)
+        self.truth = unchecked(Odometry)
+        self.node = node
+        self.diag_mark = None
+        self.slip_mark = None
+
+    def configure(self, p, stamp):
+        """Take the robot's values (names, frames); every message shares the one stamp."""
+        self.p = p
+        self.states.name = list(p['wheel_joint_names'])
+        self.truth.header.frame_id, self.truth.child_frame_id = frame_ids(p)
+        self.states.header.stamp = self.truth.header.stamp = stamp
+
+    def on_command(self, msg):
+        """Take one wheel_commands: four finite speeds, or a count of bad input."""
+        w = msg.data.tolist()
+        if len(w) != 4:
+            self.bad('command_length', 'wheel_commands with %d values, not 4' % len(w))
+        elif not all(math.isfinite(x) for x in w):
+            self.bad('nan_command', 'wheel_commands with a NaN or infinite value %r' % (w,))
+        else:
+            fleet = self.node.fleet
+            fleet.set_setpoint(self.index, w)
+            self.last_command = fleet.time
 
 
 class MecanumSim(Node):
-    """The simulated base: thin glue around SimulatedBase, its time and its topics."""
+    """The simulated bases: thin glue around fleet.Fleet, its time and its topics."""
 
     def __init__(self):
         super().__init__('mecanum_sim')
-        self.bad = BadInput(self.get_logger())
-        self.sim = self.timer = None
-        self.last_command = None       # sim time of the last good command
-        self.watchdog_trips = 0
-        self.p = declare_schema(self, SIM, self._configure)
+        self.fleet = self.timer = None
+        self.timing = None
+        self.p = declare_schema(self, SIM, self._configure, self._scopes)
         self.own_time = self.p['publish_clock']
         # Owning time, the sim paces itself on the wall; otherwise it follows the node clock.
         self.pace_clock = Clock(clock_type=ClockType.STEADY_TIME) if self.own_time \
             else self.get_clock()
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.stamp = unchecked(TimeMsg)  # the one stamp of every feedback message
+        self.clock_msg = unchecked(ClockMsg)
+        self.clock_msg.clock = self.stamp
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', 10) if self.own_time \
             else None
-        self.create_subscription(Float64MultiArray, 'wheel_commands', self._on_command, 10)
-        self.states_pub = self.create_publisher(JointState, 'wheel_states', 10)
-        self.truth_pub = self.create_publisher(Odometry, 'ground_truth', 10)
+        self.robots = [_Robot(self, i, name)
+                       for i, name in enumerate(self.p['robots'] or [''])]
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.clock_watch = ClockWatch(0)
+        self.clock_stopped = False
         self._configure()
-        self._diag_mark = (time.monotonic(), self.sim.time, self.sim.saturated_steps)
-        self._slip_mark = self.sim.slip_steps.copy()
-        self.create_timer(1.0, self._publish_diagnostics, clock=self.pace_clock)
-        self.topic_watch = started(self, 'time from %s' % (
+        self._diag_wall = time.monotonic()
+        self._diag_sim = self.fleet.time
+        for r in self.robots:
+            base = self.fleet.bases[r.index]
+            r.diag_mark = base.saturated_steps
+            r.slip_mark = base.slip_steps.copy()
+        # Diagnostics and the clock watch run on the wall's steady clock: they go on when
+        # the node clock stops (use_sim_time, and no /clock moves it).
+        self.create_timer(1.0, self._publish_diagnostics, clock=self.steady)
+        if not self.own_time:
+            self.create_timer(_WATCH_PERIOD, self._watch_clock, clock=self.steady)
+        rules = []
+        for r in self.robots:
+            rules += [sole_publisher(r.prefix + 'wheel_states',
+                                     'mecanum_sim or wheel feedback node'),
+                      sole_publisher(r.prefix + 'wheel_commands', 'mecanum_driver')]
+        fleet = ', a fleet of %d (%s)' % (len(self.robots), ', '.join(self.p['robots'])) \
+            if self.p['robots'] else ''
+        self.topic_watch = started(self, 'time from %s%s' % (
             'its own /clock at real_time_factor %g' % self.p['real_time_factor']
-            if self.own_time else 'the node clock'), [
-            sole_publisher('wheel_states', 'mecanum_sim or wheel feedback node'),
-            sole_publisher('wheel_commands', 'mecanum_driver')])
+            if self.own_time else 'the node clock', fleet), rules)
+
+    @staticmethod
+    def _scopes(values):
+        """Each robot's own values, `<robot>.<parameter>` (ros_params.declare_schema)."""
+        return {name: _OWN for name in values['robots']}
+
+    # Parameters ------------------------------------------------------------------------
+
+    def _robot_values(self, p, name):
+        """Return one robot's values: its own where given, else the shared ones."""
+        out = dict(p)
+        if name:
+            out['tf_frame_prefix'] = name  # its frames: robot1/odom, robot1/base_link
+            for key in _OWN:
+                own = name + '.' + key
+                if own in p:
+                    out[key] = p[own]
+        return out
 
     def _configure(self):
-        p = self.p = {name: self.get_parameter(name).value for name in self.p}
-        model = {name: p[name] for name in NAMES}
-        if self.sim is None:
-            self.sim = SimulatedBase(**model)
+        """
+        Take the parameters: only what changed is applied.
+
+        A set that changes no value changes nothing. A model value (a gain, a limit)
+        reconfigures the running model of the bases it is for, in place: their state, the
+        time and the tick go on. The tick is re-timed only when its period changes
+        (physics_rate, feedback_rate, real_time_factor), and the time re-anchored only then.
+        """
+        p = {name: _plain(self.get_parameter(name).value) for name in self.p}
+        p['robots'] = p['robots'] or []
+        self.p = p
+        per_robot = [self._robot_values(p, r.name) for r in self.robots]
+        if self.fleet is None:
+            self.fleet = Fleet([{k: v[k] for k in PER_ROBOT + SHARED} for v in per_robot])
         else:
-            self.sim.configure(**model)
-        self._states = JointState(name=list(p['wheel_joint_names']))
-        self._truth = Odometry()
-        self._truth.header.frame_id, self._truth.child_frame_id = frame_ids(p)
-        self.rate = p['real_time_factor'] if self.own_time else 1.0
+            for r, values in zip(self.robots, per_robot):
+                self.fleet.configure(r.index, **{k: values[k] for k in PER_ROBOT + SHARED})
+        for r, values in zip(self.robots, per_robot):
+            r.configure(values, self.stamp)
+        self.clock_watch.timeout_ns = round(min(v['command_timeout'] for v in per_robot) * 1e9)
+        timing = tuple(p[k] for k in _TIMING)
+        if timing != self.timing:
+            self.timing = timing
+            self._retime()
+
+    def _retime(self):
+        """(Re)create the tick for the feedback period and tie the time to the pacing clock."""
+        self.rate = self.p['real_time_factor'] if self.own_time else 1.0
         self._anchor()
-        period = self.sim.period_steps * self.sim.h
+        period = self.fleet.period_steps * self.fleet.h
         # A slow real_time_factor (1e-12 is accepted) makes the period long past what a timer
         # holds; _tick steps what is due by the clock, so waking every 0.1 s at least is free.
         period = min(period / self.rate, 0.1) if self.rate > 0.0 else 0.001
@@ -76,101 +190,139 @@ class MecanumSim(Node):
     def _anchor(self):
         """Tie the simulated time to the pacing clock from now on."""
         self._anchor_ns = self.pace_clock.now().nanoseconds
-        self._anchor_sim = self.sim.time
-
-    # Commands --------------------------------------------------------------------------
-
-    def _on_command(self, msg):
-        w = list(msg.data)
-        if len(w) != 4:
-            self.bad('command_length', 'wheel_commands with %d values, not 4' % len(w))
-        elif not all(math.isfinite(x) for x in w):
-            self.bad('nan_command', 'wheel_commands with a NaN or infinite value %r' % (w,))
-        else:
-            self.sim.set_setpoint(w)
-            self.last_command = self.sim.time
+        self._anchor_sim = self.fleet.time
 
     # Time and physics ------------------------------------------------------------------
 
     def _tick(self):
-        sim, start = self.sim, time.monotonic()
+        fleet, start, clock = self.fleet, time.monotonic(), time.monotonic
         as_fast_as_possible = self.rate == 0.0
         elapsed = (self.pace_clock.now().nanoseconds - self._anchor_ns) * 1e-9
         target = math.inf if as_fast_as_possible else self._anchor_sim + elapsed * self.rate
-        if not as_fast_as_possible and abs(target - sim.time) > 1.0:
+        if not as_fast_as_possible and abs(target - fleet.time) > 1.0:
             self._anchor()  # over a second behind, or the clock jumped: carry on from here
             return
-        period = sim.period_steps * sim.h
-        while (sim.time + period <= target + 1e-9 and time.monotonic() - start < _CHUNK
-               and self.context.ok()):  # Ctrl-C may end the context during the loop
+        period = fleet.period_steps * fleet.h
+        ok, n = self.context.ok, 0
+        while fleet.time + period <= target + 1e-9 and clock() - start < _CHUNK:
+            n += 1
+            if n % 16 == 0 and not ok():  # Ctrl-C may end the context during the loop
+                return
             self._watchdog()
-            sim.advance()
+            fleet.advance()
             self._publish_feedback()
 
     def _watchdog(self):
-        timeout = self.p['command_timeout']
-        if (timeout > 0.0 and self.last_command is not None
-                and self.sim.time - self.last_command > timeout):
-            self.sim.set_setpoint([0.0] * 4)  # the ESC failsafe
-            self.last_command = None
-            self.watchdog_trips += 1
-            self.get_logger().info('no wheel_commands for %g s: setpoints to zero' % timeout)
+        now = self.fleet.time
+        for r in self.robots:
+            timeout = r.p['command_timeout']
+            if (r.last_command is not None and timeout > 0.0
+                    and now - r.last_command > timeout):
+                self._trip(r, 'no wheel_commands for %g s: setpoints to zero' % timeout)
 
-    def _stamp(self):
-        """Return the simulated time as a stamp: /clock's when owning time, else the node's."""
+    def _trip(self, robot, why=None):
+        """Trip the ESC failsafe of one base: setpoints to zero, counted (and logged, with why)."""
+        self.fleet.stop(robot.index)
+        robot.last_command = None
+        robot.watchdog_trips += 1
+        if why is not None:
+            self.get_logger().info('%s%s' % (robot.prefix, why))
+
+    def _watch_clock(self):
+        """
+        Run the command timeout on the wall: the node clock stopped while wheels are commanded.
+
+        Under use_sim_time with no /clock moving it (its source died, or never started), the
+        tick does not run and no timeout counted in it ends: after command_timeout of wall
+        time without the clock moving, every commanded base's setpoints go to zero. Logged
+        once; /diagnostics says ERROR 'clock stopped' until the clock moves again. A clock
+        that stands still while nothing is commanded (before the first /clock) is no fault.
+        """
+        steady = self.steady.now().nanoseconds
+        stopped = self.clock_watch.update(self.get_clock().now().nanoseconds, steady)
+        commanded = [r for r in self.robots if r.last_command is not None]
+        if stopped and commanded:
+            if not self.clock_stopped:
+                self.get_logger().error(
+                    'the clock stopped: no /clock for %.2f s of wall time; setpoints of the '
+                    'commanded bases to zero' % self.clock_watch.stalled_for(steady))
+            self.clock_stopped = True
+            for r in commanded:
+                self._trip(r)  # logged once, above
+        elif self.clock_stopped and not stopped:
+            self.get_logger().info('the clock moves again')
+            self.clock_stopped = False
+
+    def _set_stamp(self):
+        """Set the one stamp to the simulated time: /clock's when owning it, else the node's."""
         if self.own_time:
-            ns = round(self.sim.time * 1e9)
+            ns = round(self.fleet.time * 1e9)
         else:
-            ns = self._anchor_ns + round((self.sim.time - self._anchor_sim) * 1e9)
-        return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+            ns = self._anchor_ns + round((self.fleet.time - self._anchor_sim) * 1e9)
+        self.stamp.sec, self.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
 
     def _publish_feedback(self):
-        sim, stamp = self.sim, self._stamp()
+        fleet = self.fleet
+        self._set_stamp()
         if self.clock_pub is not None:
-            self.clock_pub.publish(ClockMsg(clock=stamp))
-        states, truth = self._states, self._truth  # reused: building an Odometry is slow
-        positions, velocities, efforts = sim.feedback()
-        states.position, states.velocity = positions.tolist(), velocities.tolist()
-        states.effort, states.header.stamp = efforts.tolist(), stamp
-        self.states_pub.publish(states)
-        truth.header.stamp, pose, twist = stamp, truth.pose.pose, truth.twist.twist
-        pose.position.x, pose.position.y = sim.pose.x, sim.pose.y
-        q = pose.orientation
-        q.x, q.y, q.z, q.w = sim.pose.quaternion
-        twist.linear.x, twist.linear.y, twist.angular.z = sim.twist.tolist()
-        self.truth_pub.publish(truth)
+            self.clock_pub.publish(self.clock_msg)
+        positions, velocities, efforts = (a.tolist() for a in fleet.feedback())
+        for r, base in zip(self.robots, fleet.bases):
+            i, states, truth = r.index, r.states, r.truth
+            states.position, states.velocity, states.effort = \
+                positions[i], velocities[i], efforts[i]
+            r.states_pub.publish(states)
+            pose, twist, true_pose = truth.pose.pose, truth.twist.twist, base.pose
+            position, q = pose.position, pose.orientation
+            position.x, position.y = true_pose.x, true_pose.y
+            q.z, q.w = math.sin(0.5 * true_pose.yaw), math.cos(0.5 * true_pose.yaw)
+            twist.linear.x, twist.linear.y, twist.angular.z = base.twist.tolist()
+            r.truth_pub.publish(truth)
 
     # Diagnostics -----------------------------------------------------------------------
 
     def _publish_diagnostics(self):
-        sim, now = self.sim, time.monotonic()
-        wall0, sim0, sat0 = self._diag_mark
-        self._diag_mark = (now, sim.time, sim.saturated_steps)
-        steps = max(1.0, (sim.time - sim0) / sim.h)
-        values = {
-            'sim_time': sim.time,
-            'real_time_factor': (sim.time - sim0) / max(now - wall0, 1e-9),
-            'saturated_fraction': (sim.saturated_steps - sat0) / steps,
-            'saturated_steps': sim.saturated_steps,
-            'command_age': -1.0 if self.last_command is None else sim.time - self.last_command,
-            'watchdog_trips': self.watchdog_trips,
-            'bad_input_count': self.bad.total,
-        }
-        values.update(('bad_input.' + k, v) for k, v in sorted(self.bad.counts.items()))
-        values.update(self._slip_values(steps))
-        level = DiagnosticStatus.WARN if self.bad.total else DiagnosticStatus.OK
-        message = '%d bad inputs ignored' % self.bad.total if self.bad.total else 'ok'
-        if values['saturated_fraction'] > 0.0:
-            message += ', wheel torque saturated'
-        if any(self.sim.slip_steps != self._slip_mark):
-            message += ', wheels slipping'
-        self._slip_mark = self.sim.slip_steps.copy()
-        msg = DiagnosticArray(status=[diagnostic_status(
-            self.get_fully_qualified_name(), level, message, values)])
-        msg.header.stamp = self._stamp()
+        fleet, now = self.fleet, time.monotonic()
+        sim0, wall0 = self._diag_sim, self._diag_wall
+        self._diag_sim, self._diag_wall = fleet.time, now
+        steps = max(1.0, (fleet.time - sim0) / fleet.h)
+        rtf = (fleet.time - sim0) / max(now - wall0, 1e-9)
+        msg = DiagnosticArray(status=[self._status(r, rtf, steps) for r in self.robots])
+        self._set_stamp()
+        msg.header.stamp = TimeMsg(sec=self.stamp.sec, nanosec=self.stamp.nanosec)
         self.diag_pub.publish(msg)
 
-    def _slip_values(self, steps):
+    def _status(self, robot, rtf, steps):
+        """Build one base's status: its time, saturation, commands, bad input and slip."""
+        base = self.fleet.bases[robot.index]
+        sat0, robot.diag_mark = robot.diag_mark, base.saturated_steps
+        values = {
+            'sim_time': self.fleet.time,
+            'real_time_factor': rtf,
+            'saturated_fraction': (base.saturated_steps - sat0) / steps,
+            'saturated_steps': base.saturated_steps,
+            'command_age': -1.0 if robot.last_command is None
+            else self.fleet.time - robot.last_command,
+            'watchdog_trips': robot.watchdog_trips,
+            'bad_input_count': robot.bad.total,
+        }
+        if not self.own_time:
+            values['clock_stalled'] = self.clock_watch.stalled_for(self.steady.now().nanoseconds)
+        values.update(('bad_input.' + k, v) for k, v in sorted(robot.bad.counts.items()))
+        values.update(self._slip_values(robot, base, steps))
+        level = DiagnosticStatus.WARN if robot.bad.total else DiagnosticStatus.OK
+        message = '%d bad inputs ignored' % robot.bad.total if robot.bad.total else 'ok'
+        if self.clock_stopped:
+            level, message = DiagnosticStatus.ERROR, 'clock stopped, ' + message
+        if values['saturated_fraction'] > 0.0:
+            message += ', wheel torque saturated'
+        if any(base.slip_steps != robot.slip_mark):
+            message += ', wheels slipping'
+        robot.slip_mark = base.slip_steps.copy()
+        return diagnostic_status(robot.status_name, level, message, values)
+
+    @staticmethod
+    def _slip_values(robot, base, steps):
         """
         Report per wheel the slip speed along the roller axis and the share of steps slipping.
 
@@ -178,12 +330,10 @@ class MecanumSim(Node):
         null mode's rim speed now; rigid_body: 0); <joint>.slip_fraction the share of the
         physics steps since then in which that contact slid at its friction limit.
         """
-        sim = self.sim
-        now = np.abs(sim.slip_speed)
-        peak, sim.slip_peak = np.maximum(sim.slip_peak, now), np.zeros(4)
-        fraction = (sim.slip_steps - self._slip_mark) / steps
-        values = {'dynamics_model': sim.p['dynamics_model']}
-        for name, speed, share in zip(self.p['wheel_joint_names'], peak.tolist(),
+        peak, base.slip_peak = np.maximum(base.slip_peak, np.abs(base.slip_speed)), np.zeros(4)
+        fraction = (base.slip_steps - robot.slip_mark) / steps
+        values = {'dynamics_model': base.p['dynamics_model']}
+        for name, speed, share in zip(robot.p['wheel_joint_names'], peak.tolist(),
                                       fraction.tolist()):
             values[name + '.slip_speed'] = speed
             values[name + '.slip_fraction'] = share

@@ -36,7 +36,7 @@ from .params import BY_NAME, for_node, SIM
 
 # The model's parameters: the sim's part of the schema, less what only its node uses.
 NAMES = tuple(p.name for p in for_node(SIM) if p.name not in (
-    'wheel_joint_names', 'command_timeout', 'publish_clock', 'real_time_factor'))
+    'wheel_joint_names', 'command_timeout', 'publish_clock', 'real_time_factor', 'robots'))
 
 
 class SimulatedBase:
@@ -59,6 +59,7 @@ class SimulatedBase:
         self.p = {}
         self._rng = None
         self.configure(**params)
+        self.pose.reset(*self.p['initial_pose'])  # where it starts on the floor
 
     # Parameters ------------------------------------------------------------------------
 

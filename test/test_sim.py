@@ -3,7 +3,7 @@
 import math
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from mecanum_base.dynamics import mass_matrix
 from mecanum_base.harness import diagnostics, wait_until
 from mecanum_base.kinematics import MecanumKinematics
@@ -313,3 +313,102 @@ def test_each_model_runs_and_reports_slip(launch, test_node, namespace, model):
         assert np.all(np.abs(w) > 0.5 * speed), w
         assert min(slip) > 0.5 * rim and min(share) > 0.5, values
         assert 'slipping' in values['_message']
+
+
+def _storm(test_node, node, values, seconds, rate=200.0):
+    """Set esc_kp through the parameter service at `rate` sets/s, not waiting for answers."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    client = test_node.node.create_client(SetParameters, node + '/set_parameters')
+    assert client.wait_for_service(timeout_sec=10.0)
+
+    def request(value):
+        return client.call_async(SetParameters.Request(
+            parameters=[Parameter('esc_kp', value=value).to_parameter_msg()]))
+
+    # One answered request first: one sent before the server matched this client's reader
+    # gets no answer (TestNode.call), and the storm is to test the sim, not that.
+    assert wait_until(lambda: wait_until(request(values[0]).done, 1.0), 10.0)
+    futures, start, i = [], time.monotonic(), 0
+    while time.monotonic() - start < seconds:
+        value = values[i % len(values)]
+        futures.append(request(value))
+        i += 1
+        time.sleep(max(0.0, start + i / rate - time.monotonic()))
+    wait_until(lambda: all(f.done() for f in futures), 5.0)
+    test_node.node.destroy_client(client)
+    return len(futures), [f.result().results[0].successful for f in futures if f.done()]
+
+
+@pytest.mark.parametrize('values', [[D['esc_kp']], [0.1, 0.12]], ids=['same', 'changing'])
+def test_a_parameter_storm_does_not_stall_the_physics(launch, test_node, namespace, values):
+    """
+    200 sets/s of esc_kp, at real time: the sim keeps at least 90 % of its physics rate.
+
+    A set that changes nothing leaves everything as it is; a changed gain goes into the
+    running model, without re-anchoring the time or re-creating the tick (which, re-created
+    every 5 ms, would never fire at its 10 ms period).
+    """
+    sim = launch('mecanum_sim', namespace=namespace, params={'publish_clock': True})
+    clock = test_node.collect(ClockMsg, '/clock', depth=10000)
+    assert clock.wait_count(10, timeout=15.0), sim.output()
+    clock.clear()
+    seconds = 3.0
+    sent, answers = _storm(test_node, namespace + '/mecanum_sim', values, seconds)
+    assert sent >= 0.9 * 200 * seconds and all(answers) and len(answers) > 0.5 * sent, (
+        sent, len(answers))
+    with clock.cond:
+        ticks = [(t, stamp_to_sec(m.clock)) for m, t in zip(clock.messages, clock.times)]
+    (w0, s0), (w1, s1) = ticks[0], ticks[-1]
+    assert s1 - s0 >= 0.9 * (w1 - w0) and w1 - w0 > 0.9 * seconds, (s1 - s0, w1 - w0)
+    assert test_node.get_parameters(namespace + '/mecanum_sim', ['esc_kp'])['esc_kp'] in values
+    assert sim.alive(), sim.output()
+
+
+def test_a_stopped_clock_stops_the_commanded_wheels(launch, test_node, namespace):
+    """
+    Stop the setpoints when /clock stops (use_sim_time), after command_timeout of wall time.
+
+    The status says ERROR 'clock stopped', and it recovers when the clock moves.
+
+    The sim's own timeout, counted in its clock, cannot run out while that clock stands
+    still; without the wall's watchdog the wheels would still be driven at the command when
+    the clock comes back (and for command_timeout of simulated time after).
+    """
+    timeout = 0.3
+    sim = launch('mecanum_sim', namespace=namespace,
+                 params={'use_sim_time': True, 'command_timeout': timeout})
+    states = test_node.collect(JointState, namespace + '/wheel_states', depth=1000)
+    diags = test_node.collect(DiagnosticArray, '/diagnostics', depth=100)
+    pub = _commands(test_node, namespace)
+    clock_pub = test_node.publisher(ClockMsg, '/clock')
+    assert test_node.wait_for_subscribers(clock_pub)
+    w = [25.0] * 4  # saturates: the effort is +max_wheel_torque while it speeds up
+    t, dt = 100.0, 0.01
+    for _ in range(60):  # 0.6 s of the test's time, the command streamed at 100 Hz
+        t += dt
+        clock_pub.publish(ClockMsg(clock=Time(seconds=t).to_msg()))
+        pub.publish(Float64MultiArray(data=w))
+        time.sleep(0.01)
+    driven = states.wait_for(lambda m: min(m.effort) > 0.0, timeout=5.0)
+    assert driven is not None, sim.output()
+    node = namespace + '/mecanum_sim'
+    # the clock stops, and so does the command
+    stopped = diagnostics(diags, node, lambda v: v['_message'].startswith('clock stopped'),
+                          timeout + 3.0)
+    assert stopped is not None, sim.output()
+    assert stopped['_level'] == DiagnosticStatus.ERROR and stopped['watchdog_trips'] == 1
+    assert stopped['clock_stalled'] > timeout
+    assert sim.output().count('the clock stopped') == 1, sim.output()
+    # the clock moves again: the setpoints are zero from its first step on
+    states.clear()
+    for _ in range(30):
+        t += dt
+        clock_pub.publish(ClockMsg(clock=Time(seconds=t).to_msg()))
+        time.sleep(0.01)
+    assert states.wait_count(5, timeout=5.0), sim.output()
+    first = states.messages[0]
+    assert max(first.effort) < 0.0, first.effort  # braking, not driving
+    diags.clear()
+    moving = diagnostics(diags, node, lambda v: 'clock stopped' not in v['_message'], 3.0)
+    assert moving is not None and moving['_level'] != DiagnosticStatus.ERROR, sim.output()

@@ -1,0 +1,286 @@
+"""
+A fleet of bases in one sim: the pure Fleet, the clock watch, and mecanum_sim with `robots`.
+
+The pure tests run the demo path through a Fleet and through lone SimulatedBase objects and
+compare them bit for bit; the process tests start the installed mecanum_sim with `robots`
+and check what a user sees: topics and frames per base, per-base values, one /clock, one
+status per base, and a fleet of one that gives the single sim's feedback bit for bit.
+"""
+
+import math
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from mecanum_base.clock_watch import ClockWatch
+from mecanum_base.demo import PATH
+from mecanum_base.fleet import Fleet, PER_ROBOT, SHARED
+from mecanum_base.harness import diagnostics, wait_until
+from mecanum_base.kinematics import MecanumKinematics
+from mecanum_base.odometry import yaw_of_quaternion
+from mecanum_base.params import BY_NAME
+from mecanum_base.ros_common import stamp_to_sec
+from mecanum_base.simulated_base import SimulatedBase
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+D = {name: p.default for name, p in BY_NAME.items()}
+KIN = MecanumKinematics(D['wheel_radius'], D['half_track_width'], D['half_wheelbase'])
+ROBOT_PARAMS = [
+    {'dynamics_model': 'roller_contact', 'friction_coefficient': 0.3},
+    {'dynamics_model': 'roller_contact', 'actual_wheel_radius_scale': [1.02, 1.0, 0.98, 1.0],
+     'initial_pose': [2.0, -1.0, 0.5]},
+    {'dynamics_model': 'rigid_body', 'mass': 14.0, 'esc_kp': 0.2},
+    {'dynamics_model': 'paper', 'encoder_ticks_per_rev': 4096, 'feedback_noise_std': 0.01},
+]
+
+
+def drive(step, periods, setpoint):
+    """Drive the demo path's first segments: setpoint(i, w) then step() once per period."""
+    for _, duration, twist in PATH[:4]:
+        setpoint(KIN.inverse(*twist))
+        for _ in range(int(round(duration * periods))):
+            yield step()
+
+
+def run_alone(params):
+    """Feedback of one SimulatedBase along the drive, a row per feedback period."""
+    base = SimulatedBase(**params)
+
+    def step():
+        base.advance()
+        q, qd, u = base.feedback()
+        return np.concatenate([q, qd, u, (base.pose.x, base.pose.y, base.pose.yaw),
+                               base.twist])
+    return np.array(list(drive(step, 100, base.set_setpoint)))
+
+
+def run_fleet(robots):
+    """Give the same for every base of a Fleet, stepped together: (periods, N, 18)."""
+    fleet = Fleet(robots)
+
+    def setpoint(w):
+        for i in range(len(fleet)):
+            fleet.set_setpoint(i, w)
+
+    def step():
+        fleet.advance()
+        fb = fleet.feedback()
+        return np.hstack([fb.positions, fb.velocities, fb.efforts, fleet.poses(),
+                          fleet.twists()])
+    return np.array(list(drive(step, 100, setpoint)))
+
+
+def test_a_fleet_of_one_is_the_base_alone_bit_for_bit():
+    for params in ROBOT_PARAMS:
+        alone, fleet = run_alone(params), run_fleet([params])
+        assert fleet.shape == (len(alone), 1, 18)
+        assert np.array_equal(fleet[:, 0], alone), params  # bit for bit, not approximately
+
+
+def test_each_base_of_a_fleet_moves_as_if_alone():
+    """No base touches another: each row is that base's own run, whatever the others do."""
+    fleet = run_fleet(ROBOT_PARAMS)
+    for i, params in enumerate(ROBOT_PARAMS):
+        assert np.array_equal(fleet[:, i], run_alone(params)), params
+    # and they did differ: the per-base values were each base's own
+    assert not np.array_equal(fleet[:, 0], fleet[:, 1])
+    assert fleet[0, 1, 12:15] == pytest.approx([2.0, -1.0, 0.5], abs=0.01)  # initial_pose
+
+
+def test_a_set_that_changes_nothing_rebuilds_nothing():
+    fleet = Fleet([{'dynamics_model': 'roller_contact'}])
+    base = fleet.bases[0]
+    model, body = base.M, base.body
+    assert fleet.configure(0, **{n: base.p[n] for n in PER_ROBOT + SHARED}) == []
+    assert base.M is model and base.body is body  # nothing rebuilt
+    base.set_setpoint(KIN.inverse(0.3, 0.1, 0.2))
+    for _ in range(20):
+        fleet.advance()
+    t, pose = fleet.time, (base.pose.x, base.pose.y)
+    assert fleet.configure(0, esc_kp=0.2) == ['esc_kp']
+    # the running model took the new gain; time, pose and motion carry on
+    assert base.p['esc_kp'] == 0.2 and fleet.time == t and (base.pose.x, base.pose.y) == pose
+    fleet.advance()
+    assert fleet.time == pytest.approx(t + 0.01, abs=1e-12)
+
+
+def test_the_bases_share_one_clock():
+    with pytest.raises(ValueError, match='physics_rate'):
+        Fleet([{}, {'physics_rate': 500.0}])
+    with pytest.raises(ValueError):
+        Fleet([])
+    fleet = Fleet([{}, {}])
+    assert fleet.configure_all(feedback_rate=50.0) == ['feedback_rate']
+    assert fleet.period_steps == 20 and all(b.period_steps == 20 for b in fleet.bases)
+
+
+# The clock watch ----------------------------------------------------------------------
+
+S = 1_000_000_000
+
+
+def test_a_clock_that_stands_still_for_the_timeout_has_stopped():
+    watch = ClockWatch(timeout_ns=S // 2)
+    assert not watch.update(ros_ns=0, steady_ns=0)
+    assert not watch.update(0, S // 2)             # exactly the timeout: not yet
+    assert watch.update(0, S // 2 + 1)
+    assert watch.stalled_for(S) == pytest.approx(1.0)
+    assert not watch.update(1, S)                  # it moved: not stopped any more
+    assert not ClockWatch(0).update(0, 100 * S)    # 0 disables
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.integers(1, 10 ** 9), st.integers(0, 10 ** 9 - 1)),
+                min_size=1, max_size=50))
+def test_a_clock_that_moves_never_stops(steps):
+    """However slowly or fast the ROS clock moves, as long as it moves within the timeout."""
+    watch, ros, steady = ClockWatch(S), 0, 0
+    for d_ros, d_steady in steps:
+        ros, steady = ros + d_ros, steady + d_steady
+        assert not watch.update(ros, steady)
+
+
+# mecanum_sim with robots ----------------------------------------------------------------
+
+def stamp(msg):
+    """Return a message's header stamp in seconds."""
+    return stamp_to_sec(msg.header.stamp)
+
+
+def _stream(pubs, w, seconds, rate=50.0):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        for pub in pubs:
+            pub.publish(Float64MultiArray(data=[float(x) for x in w]))
+        time.sleep(1.0 / rate)
+
+
+def test_a_fleet_has_topics_frames_values_and_a_status_per_base(launch, test_node, namespace):
+    names = ['robot1', 'robot2']
+    sim = launch('mecanum_sim', namespace=namespace, params={
+        'robots': names, 'publish_clock': True, 'real_time_factor': 2.0,
+        'robot2.initial_pose': [1.0, 2.0, math.pi / 2],
+        'robot2.actual_wheel_radius_scale': [1.1, 1.1, 1.1, 1.1], 'robot2.esc_kp': 0.1})
+    truth = {n: test_node.collect(Odometry, '%s/%s/ground_truth' % (namespace, n), depth=2000)
+             for n in names}
+    states = {n: test_node.collect(JointState, '%s/%s/wheel_states' % (namespace, n),
+                                   depth=2000) for n in names}
+    diags = test_node.collect(DiagnosticArray, '/diagnostics', depth=100)
+    clock = test_node.collect(ClockMsg, '/clock', depth=2000)
+    pubs = [test_node.publisher(Float64MultiArray, '%s/%s/wheel_commands' % (namespace, n))
+            for n in names]
+    assert all(test_node.wait_for_subscribers(p) for p in pubs), sim.output()
+    w = KIN.inverse(0.3, 0.0, 0.0)
+    _stream(pubs, w, 1.5)
+    assert sim.alive(), sim.output()
+    # one /clock for all, and it only goes forward
+    assert test_node.node.count_publishers('/clock') == 1
+    ticks = [stamp_to_sec(m.clock) for m in list(clock.messages)]
+    assert len(ticks) > 50 and ticks == sorted(ticks)
+    # each base's frames carry its name; robot2 starts where its initial_pose puts it
+    for n in names:
+        m = truth[n].last
+        assert (m.header.frame_id, m.child_frame_id) == (n + '/odom', n + '/base_link')
+        assert list(states[n].last.name) == D['wheel_joint_names']
+    first = {n: truth[n].messages[0].pose.pose for n in names}
+    assert (first['robot1'].position.x, first['robot1'].position.y) == pytest.approx(
+        (0.0, 0.0), abs=0.01)
+    assert (first['robot2'].position.x, first['robot2'].position.y) == pytest.approx(
+        (1.0, 2.0), abs=0.01)
+    o = first['robot2'].orientation
+    assert yaw_of_quaternion(o.x, o.y, o.z, o.w) == pytest.approx(math.pi / 2, abs=0.01)
+    # the same wheel speeds drive robot2 (wheels 10 % larger, turned 90 degrees) 10 % faster
+    # along its own x, which is the floor's y: the per-base value is its own
+    by_stamp = {stamp(m): m for m in list(truth['robot2'].messages)}
+    pairs = [(m, by_stamp[stamp(m)]) for m in list(truth['robot1'].messages)
+             if stamp(m) in by_stamp and m.twist.twist.linear.x > 0.25]
+    assert len(pairs) > 20, sim.output()
+    for m1, m2 in pairs:
+        v1, v2 = m1.twist.twist.linear.x, m2.twist.twist.linear.x
+        assert v2 == pytest.approx(1.1 * v1, rel=1e-6)
+    d1 = pairs[-1][0].pose.pose.position.x - first['robot1'].position.x
+    d2 = pairs[-1][1].pose.pose.position.y - first['robot2'].position.y
+    assert d2 == pytest.approx(1.1 * d1, rel=0.02) and d1 > 0.05
+    # a status of its own for each base, counting its own bad input
+    pubs[1].publish(Float64MultiArray(data=[1.0, 2.0]))
+    node = namespace + '/mecanum_sim'
+    got = diagnostics(diags, node + ': robot2', lambda v: v.get('bad_input_count') == 1,
+                      10.0)
+    assert got is not None, sim.output()
+    assert got['_level'] == DiagnosticStatus.WARN and got['bad_input.command_length'] == 1
+    one = diagnostics(diags, node + ': robot1', timeout=5.0)
+    assert one is not None and one['bad_input_count'] == 0
+    assert one['_level'] == DiagnosticStatus.OK
+    # a base's own value given at start-up is a parameter of the sim, settable at run time
+    (result,) = test_node.set_parameters(node, {'robot2.esc_kp': 0.2})
+    assert result.successful, result.reason
+    assert test_node.get_parameters(node, ['robot2.esc_kp', 'esc_kp']) == {
+        'robot2.esc_kp': 0.2, 'esc_kp': D['esc_kp']}
+    assert sim.alive(), sim.output()
+
+
+def test_a_fleet_of_one_gives_the_single_sims_feedback_bit_for_bit(
+        launch, test_node, namespace):
+    """
+    Both sims follow the test's /clock, so both step the same simulated periods.
+
+    The clock is held still while the command reaches both (so it takes effect at the same
+    simulated time in each), then stepped a feedback period at a time: the two runs are the
+    same computation, and every wheel_states and ground_truth must be equal, bit for bit.
+    """
+    params = {'use_sim_time': True, 'command_timeout': 60.0, 'dynamics_model': 'roller_contact',
+              'friction_coefficient': 0.3, 'encoder_ticks_per_rev': 2048,
+              'feedback_noise_std': 0.02, 'noise_seed': 7}
+    single = launch('mecanum_sim', namespace=namespace + '/single', params=params)
+    fleet = launch('mecanum_sim', namespace=namespace + '/fleet',
+                   params=dict(params, robots=['robot1']))
+    topics = {'single': namespace + '/single/', 'fleet': namespace + '/fleet/robot1/'}
+    states = {k: test_node.collect(JointState, t + 'wheel_states', depth=1000)
+              for k, t in topics.items()}
+    truth = {k: test_node.collect(Odometry, t + 'ground_truth', depth=1000)
+             for k, t in topics.items()}
+    commands = {k: test_node.publisher(Float64MultiArray, t + 'wheel_commands')
+                for k, t in topics.items()}
+    clock_pub = test_node.publisher(ClockMsg, '/clock')
+    assert test_node.wait_for_subscribers(clock_pub, n=2), (single.output(), fleet.output())
+    assert all(test_node.wait_for_subscribers(p) for p in commands.values())
+    t0 = 500.0
+    for _ in range(100):  # both anchor their time at t0 (the clock stands still meanwhile)
+        clock_pub.publish(ClockMsg(clock=Time(seconds=t0).to_msg()))
+        time.sleep(0.01)
+    w = KIN.inverse(0.4, 0.3, 0.8)
+    for pub in commands.values():
+        pub.publish(Float64MultiArray(data=w.tolist()))
+    time.sleep(1.0)  # delivered to both before the clock moves
+    period = 1.0 / D['feedback_rate']
+    n = 100
+    for i in range(1, n + 1):
+        clock_pub.publish(ClockMsg(clock=Time(nanoseconds=round((t0 + i * period) * 1e9))
+                                   .to_msg()))
+        time.sleep(0.005)
+    assert wait_until(lambda: all(len(c) >= n - 1 for c in states.values()), 10.0), \
+        (len(states['single']), len(states['fleet']), single.output(), fleet.output())
+    assert single.alive() and fleet.alive()
+    got = {k: {stamp(m): m for m in list(c.messages)} for k, c in states.items()}
+    common = sorted(set(got['single']) & set(got['fleet']))
+    assert len(common) >= n - 1
+    moving = 0
+    for t in common:
+        a, b = got['single'][t], got['fleet'][t]
+        assert (list(a.position), list(a.velocity), list(a.effort)) == (
+            list(b.position), list(b.velocity), list(b.effort)), t
+        moving += max(abs(v) for v in a.velocity) > 1.0
+    assert moving > n / 2  # the command took effect, in both
+    poses = {k: {stamp(m): m.pose.pose for m in list(c.messages)} for k, c in truth.items()}
+    for t in common:
+        a, b = poses['single'].get(t), poses['fleet'].get(t)
+        if a is not None and b is not None:
+            assert (a.position.x, a.position.y, a.orientation.z, a.orientation.w) == (
+                b.position.x, b.position.y, b.orientation.z, b.orientation.w), t
