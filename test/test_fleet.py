@@ -7,17 +7,24 @@ and check what a user sees: topics and frames per base, per-base values, one /cl
 status per base, and a fleet of one that gives the single sim's feedback bit for bit.
 """
 
+import importlib.util
 import math
+import os
+import sys
 import time
+import types
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Twist
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from mecanum_base import params
 from mecanum_base.clock_watch import ClockWatch
 from mecanum_base.demo import PATH
 from mecanum_base.fleet import Fleet, PER_ROBOT, SHARED
-from mecanum_base.harness import diagnostics, wait_until
+from mecanum_base.harness import CONFIG, diagnostics, LIB_DIR, SHARE_DIR, wait_until
 from mecanum_base.kinematics import MecanumKinematics
+from mecanum_base.launch_plan import fleet_plan, robot_names, Start
 from mecanum_base.odometry import yaw_of_quaternion
 from mecanum_base.params import BY_NAME
 from mecanum_base.ros_common import stamp_to_sec
@@ -78,17 +85,17 @@ def run_fleet(robots):
 
 
 def test_a_fleet_of_one_is_the_base_alone_bit_for_bit():
-    for params in ROBOT_PARAMS:
-        alone, fleet = run_alone(params), run_fleet([params])
+    for values in ROBOT_PARAMS:
+        alone, fleet = run_alone(values), run_fleet([values])
         assert fleet.shape == (len(alone), 1, 18)
-        assert np.array_equal(fleet[:, 0], alone), params  # bit for bit, not approximately
+        assert np.array_equal(fleet[:, 0], alone), values  # bit for bit, not approximately
 
 
 def test_each_base_of_a_fleet_moves_as_if_alone():
     """No base touches another: each row is that base's own run, whatever the others do."""
     fleet = run_fleet(ROBOT_PARAMS)
-    for i, params in enumerate(ROBOT_PARAMS):
-        assert np.array_equal(fleet[:, i], run_alone(params)), params
+    for i, values in enumerate(ROBOT_PARAMS):
+        assert np.array_equal(fleet[:, i], run_alone(values)), values
     # and they did differ: the per-base values were each base's own
     assert not np.array_equal(fleet[:, 0], fleet[:, 1])
     assert fleet[0, 1, 12:15] == pytest.approx([2.0, -1.0, 0.5], abs=0.01)  # initial_pose
@@ -284,3 +291,154 @@ def test_a_fleet_of_one_gives_the_single_sims_feedback_bit_for_bit(
         if a is not None and b is not None:
             assert (a.position.x, a.position.y, a.orientation.z, a.orientation.w) == (
                 b.position.x, b.position.y, b.orientation.z, b.orientation.w), t
+
+
+# fleet.launch.py --------------------------------------------------------------------------
+
+FLEET_LAUNCH = os.path.join(SHARE_DIR, 'launch', 'fleet.launch.py')
+
+
+def test_the_plan_names_the_bases_and_gives_each_driver_its_namespace():
+    assert robot_names('3') == ['robot1', 'robot2', 'robot3']
+    for text in ('alpha,beta', '[alpha, beta]', "['alpha', 'beta']", 'alpha beta'):
+        assert robot_names('7', text) == ['alpha', 'beta']  # robots replaces count
+    with pytest.raises(ValueError):
+        robot_names('0')
+    sim, *drivers = fleet_plan('2', use_sim_time='true', real_time_factor='2')
+    assert sim == Start('mecanum_sim', '', {'robots': ['robot1', 'robot2'],
+                                            'use_sim_time': False, 'publish_clock': True,
+                                            'real_time_factor': 2.0})
+    assert drivers == [Start('mecanum_driver', n, {'use_sim_time': True, 'tf_frame_prefix': n})
+                       for n in ('robot1', 'robot2')]
+    sim, driver = fleet_plan('1', use_sim_time='false')
+    assert sim.params['publish_clock'] is False and driver.params['use_sim_time'] is False
+    # every value is one the node's schema takes
+    for start in fleet_plan('3'):
+        role = params.SIM if start.executable == 'mecanum_sim' else params.DRIVER
+        schema = {p.name: p for p in params.for_node(role)}
+        for name, value in start.params.items():
+            if name != 'use_sim_time':
+                assert schema[name].validate(value) is None, (name, value)
+
+
+class _Recorded:
+    """A stand-in for a launch action: it keeps what it was made with."""
+
+    def __init__(self, *args, **kwargs):
+        self.args, self.kwargs = args, kwargs
+
+
+class _Configuration(_Recorded):
+
+    def perform(self, context):
+        return context[self.args[0]]
+
+
+def _load_with_recording_stand_ins(monkeypatch):
+    """
+    Load the installed fleet.launch.py with the launch packages replaced by recorders.
+
+    The launch packages are not on PyPI: here the file's own code runs (its arguments, its
+    plan, its Node actions), and what it hands to launch is recorded, not launched.
+    """
+    modules = {name: types.ModuleType(name) for name in (
+        'launch', 'launch.actions', 'launch.substitutions', 'launch_ros', 'launch_ros.actions')}
+    modules['launch'].LaunchDescription = _Recorded
+    modules['launch.actions'].DeclareLaunchArgument = _Recorded
+    modules['launch.actions'].OpaqueFunction = _Recorded
+    modules['launch.substitutions'].LaunchConfiguration = _Configuration
+    modules['launch_ros.actions'].Node = _Recorded
+    for name, module in modules.items():
+        monkeypatch.setitem(sys.modules, name, module)
+    monkeypatch.setattr(sys, 'dont_write_bytecode', True)  # no __pycache__ in share/
+    # as in a sourced ROS environment: the ament index of this install
+    monkeypatch.setenv('AMENT_PREFIX_PATH', sys.prefix)
+    spec = importlib.util.spec_from_file_location('fleet_launch', FLEET_LAUNCH)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize('given', [{}, {'count': '3', 'real_time_factor': '2.5'},
+                                   {'robots': '[alpha, beta]', 'use_sim_time': 'false'}])
+def test_the_launch_file_starts_the_plan(monkeypatch, given):
+    """Each node of generate_launch_description is a Start of the plan, with the params file."""
+    module = _load_with_recording_stand_ins(monkeypatch)
+    description = module.generate_launch_description()
+    (entities,) = description.args
+    values = {}
+    for e in entities[:-1]:
+        (name,) = e.args
+        assert e.kwargs['description'].strip(), name
+        values[name] = e.kwargs['default_value']
+    assert os.path.samefile(values['params_file'], CONFIG)
+    assert set(values) == {'count', 'robots', 'use_sim_time', 'real_time_factor',
+                           'params_file'}
+    values.update(given)
+    nodes = entities[-1].kwargs['function'](values)
+    plan = fleet_plan(values['count'], values['robots'], values['use_sim_time'],
+                      values['real_time_factor'])
+    assert len(nodes) == len(plan)
+    for node, start in zip(nodes, plan):
+        assert node.kwargs == {
+            'package': 'mecanum_base', 'executable': start.executable,
+            'name': start.executable, 'namespace': start.namespace, 'output': 'screen',
+            'parameters': [values['params_file'], start.params]}
+        assert os.access(os.path.join(LIB_DIR, start.executable), os.X_OK)
+
+
+def test_the_launch_file_with_the_real_launch_packages():
+    """Where ROS 2 is installed: the real launch builds the same nodes (skipped without it)."""
+    pytest.importorskip('launch_ros', reason='the launch packages are not on PyPI: this '
+                        'needs a ROS 2 install; the test above runs the file without them')
+    import launch
+    sys.dont_write_bytecode = True
+    spec = importlib.util.spec_from_file_location('fleet_launch_real', FLEET_LAUNCH)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    description = module.generate_launch_description()
+    context = launch.LaunchContext()
+    context.launch_configurations['count'] = '3'
+    opaque = None
+    for entity in description.entities:
+        if isinstance(entity, launch.actions.DeclareLaunchArgument):
+            entity.execute(context)
+        else:
+            opaque = entity
+    nodes = opaque.execute(context)
+    assert len(nodes) == 4
+
+
+def test_the_fleet_comes_up_as_the_launch_file_starts_it(launch, test_node, namespace):
+    """
+    What `ros2 launch mecanum_base fleet.launch.py count:=2` starts, started here.
+
+    Each Start of the plan as a process (under the test's namespace, as a pushed namespace
+    would put it), with the installed parameter file: a cmd_vel to robot2 moves robot2,
+    in its frames, on the sim's one /clock, and robot1 stays where it is.
+    """
+    started = []
+    for start in fleet_plan('2'):
+        ns = namespace + ('/' + start.namespace if start.namespace else '')
+        started.append(launch(start.executable, namespace=ns, params=start.params))
+    odom = {n: test_node.collect(Odometry, '%s/%s/odom' % (namespace, n), depth=1000)
+            for n in ('robot1', 'robot2')}
+    truth = test_node.collect(Odometry, namespace + '/robot2/ground_truth', depth=1000)
+    pub = test_node.publisher(Twist, namespace + '/robot2/cmd_vel')
+    assert test_node.wait_for_subscribers(pub), [p.output() for p in started]
+    cmd = Twist()
+    cmd.linear.y = 0.2
+    end = time.monotonic() + 2.0
+    while time.monotonic() < end:
+        pub.publish(cmd)
+        time.sleep(0.05)
+    logs = [p.output() for p in started]
+    assert all(p.alive() for p in started), logs
+    moved = odom['robot2'].wait_for(lambda m: m.pose.pose.position.y > 0.01)
+    assert moved is not None, logs
+    assert (moved.header.frame_id, moved.child_frame_id) == ('robot2/odom', 'robot2/base_link')
+    gt = truth.wait_for(lambda m: m.pose.pose.position.y > 0.01)
+    assert gt is not None and gt.header.frame_id == 'robot2/odom'
+    still = odom['robot1'].last
+    assert still is not None and abs(still.pose.pose.position.y) < 1e-6, logs
+    assert test_node.node.count_publishers('/clock') == 1

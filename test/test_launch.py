@@ -107,7 +107,9 @@ def test_the_launch_files_are_installed():
         installed = os.path.join(LAUNCH_DIR, name)
         assert os.path.isfile(installed), installed
         assert filecmp.cmp(installed, os.path.join(REPO, 'launch', name), shallow=False)
-    assert sorted(os.listdir(LAUNCH_DIR)) == sorted(FILES)
+    # and the Python one, fleet.launch.py (test_fleet.py); loading it may leave bytecode
+    installed = set(os.listdir(LAUNCH_DIR)) - {'__pycache__'}
+    assert sorted(installed) == sorted(list(FILES) + ['fleet.launch.py'])
 
 
 @pytest.mark.parametrize('name', sorted(FILES))
