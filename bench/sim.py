@@ -14,27 +14,39 @@ Run:  bash bench/run sim.py     (or, in the venv: python bench/sim.py)
   plain RK4 loop; with the share of steps that took the general path (a contact sliding or
   an ESC saturated: roller_contact's per-step impulse solve).
 - The node: mecanum_sim with publish_clock:=true and real_time_factor:=0 (as fast as it
-  can), feedback at 100 Hz, in each dynamics_model; its real-time factor is the simulated
-  time on /clock over the wall time it took, counted in this process.
+  can), feedback at 100 Hz, on the demo path, in each dynamics_model; its real-time factor
+  is the simulated time on /clock over the wall time it took, counted in this process;
+  against the publish ceiling (this file run with --ceiling: a bare rclpy publisher of the
+  same messages per period) and today's node (BASELINE, from git), same run. And at real
+  time, the interval between wheel_states (p50, p99, max), today's node against the new.
 Results go to bench/results_sim.md.
 """
 
 import argparse
 import os
+import subprocess
+import sys
+import tempfile
 import time
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
+from builtin_interfaces.msg import Time as TimeMsg  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from mecanum_base.demo import PATH  # noqa: E402
-from mecanum_base.harness import diagnostics, NodeProcess, TestNode  # noqa: E402
+from mecanum_base.harness import (Collector, diagnostics, NodeProcess, ros_env,  # noqa: E402
+                                  TestNode)
+from mecanum_base.kinematics import MecanumKinematics  # noqa: E402
 from mecanum_base.odometry import Odometry  # noqa: E402
 from mecanum_base.ros_common import stamp_to_sec  # noqa: E402
 from mecanum_base.simulated_base import SimulatedBase  # noqa: E402
+from nav_msgs.msg import Odometry as OdometryMsg  # noqa: E402
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from report import header  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 TWIST = (0.4, 0.2, 0.5)  # every mode moves; the ESCs stay unsaturated after the start
 
@@ -108,6 +120,8 @@ def demo_path(seconds, **params):
 
 
 ROUNDS = 3
+NODE_ROUNDS = 2
+JITTER_SECONDS = 5.0
 DEMO_MODELS = (
     ('paper', {'dynamics_model': 'paper'}),
     ('rigid_body', {'dynamics_model': 'rigid_body'}),
@@ -117,27 +131,180 @@ DEMO_MODELS = (
 )
 
 AS_FAST_AS_POSSIBLE = {'publish_clock': True, 'real_time_factor': 0.0, 'feedback_rate': 100.0}
+NODE_MODELS = DEMO_MODELS
+# Today's node, before the fleet: its code at this commit, run as a script beside the new
+# one, for the same-run comparison of speed and jitter (only here, in the bench).
+BASELINE = 'f8c5d8c'
 
 
-def node_rtf(test, seconds, model='paper'):
-    """Real-time factor of mecanum_sim at real_time_factor 0, feedback 100 Hz."""
-    ns = '/bench_sim_%s_%d' % (model, os.getpid())
-    clock = test.collect(Clock, '/clock', depth=1000)
-    sim = NodeProcess('mecanum_sim', namespace=ns,
-                      params=dict(AS_FAST_AS_POSSIBLE, dynamics_model=model))
+def baseline_node():
+    """Write the node of BASELINE as a script on the installed package; returns its path."""
+    text = subprocess.run(['git', '-C', REPO, 'show', BASELINE + ':mecanum_base/sim_node.py'],
+                          check=True, capture_output=True, text=True).stdout
+    text = text.replace('from .', 'from mecanum_base.')
+    path = os.path.join(tempfile.mkdtemp(prefix='bench_sim_'), 'baseline_sim_node.py')
+    with open(path, 'w') as f:
+        f.write(text)
+    return path
+
+
+class Baseline(NodeProcess):
+    """Today's node (BASELINE) as a process: the same arguments as mecanum_sim."""
+
+    script = None
+
+    def __init__(self, namespace, params):
+        super().__init__('mecanum_sim', namespace=namespace, params=params)
+        # NodeProcess started the installed executable: start the baseline instead
+        self.proc.kill()
+        self.proc.wait()
+        args = [sys.executable, Baseline.script] + self.args[1:]
+        self.proc = subprocess.Popen(args, stdout=self.log, stderr=subprocess.STDOUT,
+                                     env=ros_env(), stdin=subprocess.DEVNULL)
+
+
+def _ceiling_main(seconds):
+    """
+    Publish as the ceiling does: a bare rclpy process, the node's messages per period.
+
+    Per 10 ms feedback period, as fast as it can: a Clock, a JointState of four joints and
+    an Odometry, each refilled and published as plain rclpy code does (default, checked
+    message fields); no physics, no executor. The bench counts its /clock as the node's.
+    """
+    rclpy.init()
+    node = rclpy.create_node('bench_ceiling')
+    clock_pub = node.create_publisher(Clock, '/clock', 10)
+    states_pub = node.create_publisher(JointState, 'wheel_states', 10)
+    truth_pub = node.create_publisher(OdometryMsg, 'ground_truth', 10)
+    states = JointState(name=['a', 'b', 'c', 'd'])
+    truth = OdometryMsg()
+    truth.header.frame_id, truth.child_frame_id = 'odom', 'base_link'
+    w = [1.0, 2.0, 3.0, 4.0]
+    ns, end = 0, time.monotonic() + seconds
+    while time.monotonic() < end and rclpy.ok():
+        ns += 10_000_000
+        stamp = TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+        clock_pub.publish(Clock(clock=stamp))
+        states.position, states.velocity, states.effort = w, w, w
+        states.header.stamp = stamp
+        states_pub.publish(states)
+        truth.header.stamp = stamp
+        truth.pose.pose.position.x, truth.pose.pose.position.y = 1.0, 2.0
+        truth.pose.pose.orientation.z, truth.pose.pose.orientation.w = 0.0, 1.0
+        truth.twist.twist.linear.x, truth.twist.twist.linear.y = 0.1, 0.2
+        truth.twist.twist.angular.z = 0.3
+        truth_pub.publish(truth)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+class DemoCommands:
+    """
+    Wheel commands along the demo path, by the simulated time on /clock.
+
+    Subscribed to /clock in the bench's test node: at each segment of mecanum_base.demo.PATH
+    (again and again) one command, the segment's wheel speeds (the sim's command_timeout is
+    off in these runs, so one command per segment holds). Returns nothing; counts /clock.
+    """
+
+    def __init__(self, test, namespace):
+        self.pub = test.publisher(Float64MultiArray, namespace + '/wheel_commands')
+        self.kin = MecanumKinematics(0.05, 0.2, 0.15)
+        self.ends = np.cumsum([d for _, d, _ in PATH])
+        self.segment = None
+        self.t0 = None
+
+    def __call__(self, msg):
+        t = stamp_to_sec(msg.clock)
+        self.t0 = t if self.t0 is None else self.t0
+        i = int(np.searchsorted(self.ends, (t - self.t0) % self.ends[-1], side='right'))
+        i = min(i, len(PATH) - 1)
+        if i != self.segment:
+            self.segment = i
+            w = self.kin.inverse(*PATH[i][2])
+            self.pub.publish(Float64MultiArray(data=[float(x) for x in w]))
+
+
+class Dispatch:
+    """The bench's one /clock subscription: each message to the callables in `to`."""
+
+    def __init__(self):
+        self.to = []
+
+    def __call__(self, msg):
+        for f in self.to:
+            f(msg)
+
+
+CLOCK = Dispatch()  # subscribed once (destroying a subscription under the spin is a race)
+
+
+def node_rtf(test, seconds, params, label, process=NodeProcess):
+    """
+    Real-time factor of a sim node at real_time_factor 0, feedback 100 Hz, on the demo path.
+
+    The /clock it publishes is counted in this process (its simulated time over the wall
+    time between the first and the last message received); the demo path's commands come
+    from this process too, by that clock. process is NodeProcess (mecanum_sim), Baseline
+    (today's node) or None (the bare publisher: no physics, no commands).
+    """
+    ns = '/bench_sim_%s_%d' % (label, os.getpid())
+    clock = Collector()
+    CLOCK.to = [clock]
+    if process is None:
+        sim = subprocess.Popen([sys.executable, __file__, '--ceiling', str(seconds + 2.0)],
+                               env=ros_env(), stdin=subprocess.DEVNULL)
+    else:
+        commands = DemoCommands(test, ns)
+        CLOCK.to.append(commands)
+        sim = process('mecanum_sim', namespace=ns, params=dict(
+            AS_FAST_AS_POSSIBLE, command_timeout=0.0, **params)) if process is NodeProcess \
+            else process(ns, dict(AS_FAST_AS_POSSIBLE, command_timeout=0.0, **params))
     try:
-        assert clock.wait_count(10, timeout=20.0), sim.output()
+        assert clock.wait_count(10, timeout=60.0), \
+            'no /clock from %s' % (sim.output() if process is not None else 'the ceiling')
         time.sleep(1.0)  # past the start-up
         clock.clear()
         time.sleep(seconds)
         with clock.cond:
             msgs, times = list(clock.messages), list(clock.times)
         t = [stamp_to_sec(m.clock) for m in msgs]
+        if len(t) < 2:
+            tail = sim.output()[-2000:] if process is not None else ''
+            print('  %s: no /clock in the window: %s' % (label, tail))
+            return 0.0
         rtf = (t[-1] - t[0]) / (times[-1] - times[0])
-        received = len(msgs) / (times[-1] - times[0])
+    finally:
+        if process is None:
+            sim.wait()  # it ends by itself, `seconds` after it started
+        else:
+            sim.stop()
+        CLOCK.to = []  # the next run counts its own clock only
+    return rtf
+
+
+def feedback_jitter(test, seconds, process):
+    """
+    At real_time_factor 1 (publish_clock), the interval between wheel_states as received here.
+
+    Returns (p50, p99, max) of the intervals [ms], over `seconds` after a second of start-up.
+    """
+    ns = '/bench_jitter_%d_%d' % (os.getpid(), int(time.monotonic() * 1000) % 100000)
+    states = test.collect(JointState, ns + '/wheel_states', depth=1000)
+    params = {'publish_clock': True, 'real_time_factor': 1.0}
+    sim = process('mecanum_sim', namespace=ns, params=params) if process is NodeProcess \
+        else process(ns, params)
+    try:
+        assert states.wait_count(10, timeout=20.0)
+        time.sleep(1.0)
+        states.clear()
+        time.sleep(seconds)
+        with states.cond:
+            times = np.array(states.times)
     finally:
         sim.stop()
-    return rtf, received
+    gaps = np.diff(times) * 1e3
+    return float(np.percentile(gaps, 50)), float(np.percentile(gaps, 99)), float(gaps.max())
 
 
 def node_rtf_reported(test, seconds):
@@ -184,20 +351,41 @@ def main():
               '%.1f x RK4; %.2f %% of the steps on the general path'
               % (label, rate, rate / 1e3, rate / demo[0][1], rate / rk4, 100 * share),
               flush=True)
+    Baseline.script = baseline_node()
     rclpy.init()
     test = TestNode('bench_sim')
-    models = ('paper', 'rigid_body', 'roller_contact')
+    test.node.create_subscription(Clock, '/clock', CLOCK, 1000)
+    node_best, jitter = {}, {'new': [], 'baseline': []}
     try:
-        rtfs = {m: node_rtf(test, args.seconds, m) for m in models}
         reported = node_rtf_reported(test, args.seconds)
+        # Rounds, interleaved: the ceiling, then each model in today's node and the new one;
+        # the best of each (the machine is shared). Then the jitter at real time, both nodes.
+        for _ in range(NODE_ROUNDS):
+            runs = [('ceiling', {}, None)] + [
+                (who + ': ' + label, params, process) for label, params in NODE_MODELS
+                for who, process in (('new', NodeProcess), ('baseline', Baseline))]
+            for key, params, process in runs:
+                label = '_'.join(''.join(c if c.isalnum() else ' ' for c in key).split())
+                rtf = node_rtf(test, args.seconds, params, label, process)
+                node_best[key] = max(node_best.get(key, 0.0), rtf)
+                print('  %s: real-time factor %.1f' % (key, rtf), flush=True)
+            for who, process in (('baseline', Baseline), ('new', NodeProcess)):
+                jitter[who].append(feedback_jitter(test, JITTER_SECONDS, process))
+                print('  jitter %s: p50 %.2f ms, p99 %.2f ms, max %.2f ms'
+                      % ((who,) + jitter[who][-1]), flush=True)
     finally:
         test.close()
         rclpy.try_shutdown()
-    for m in models:
-        print('node, %s: real-time factor %.1f at real_time_factor 0, feedback 100 Hz '
-              '(/clock received at %.0f Hz)' % ((m,) + rtfs[m]), flush=True)
+    ceiling = node_best['ceiling']
+    pure = {label: rate / 1e3 for label, rate, _ in demo}  # x real time at 1 kHz
+    print('node: the bare publisher reaches %.1f x real time' % ceiling, flush=True)
+    for label, _ in NODE_MODELS:
+        new, old = node_best['new: ' + label], node_best['baseline: ' + label]
+        print('node, %s: %.1f (%.2f of the ceiling), the old node %.1f (%.2f)'
+              % (label, new, new / ceiling, old, old / ceiling), flush=True)
     print('node, paper: %.1f with nobody on /clock (sim_time in its /diagnostics)'
           % reported, flush=True)
+    load = os.getloadavg()
     cmd = 'bash bench/run sim.py' + (' --seconds %g' % args.seconds
                                      if args.seconds != 3.0 else '')
     lines = header('mecanum_sim speed', cmd) + [
@@ -226,20 +414,89 @@ def main():
          % (label, rate, rate / 1e3, rate / demo[0][1], rate / rk4, 100 * share)
          for label, rate, share in demo] + [
         '',
-        '| node (publish_clock, real_time_factor 0, feedback 100 Hz) | real-time factor |',
-        '|---|---|',
-    ] + ['| mecanum_sim, dynamics_model %s: /clock counted here | %.1f |' % (m, rtfs[m][0])
-         for m in models] + [
-        '| mecanum_sim, paper, nobody on /clock: sim_time in its /diagnostics over the wall '
-        '| %.1f |' % reported,
+        'The node on the demo path (its wheel commands sent by the simulated time on '
+        '/clock), publish_clock, real_time_factor 0, feedback 100 Hz: real-time factor (the '
+        'simulated time on /clock over the wall time, counted in the bench process), against '
+        'the publish ceiling, a bare rclpy process publishing the same three messages per '
+        'feedback period (Clock, JointState, Odometry; plain rclpy, default checked message '
+        'fields, no physics) with the same subscriber on /clock; and the old node (commit '
+        '%s, run from git beside the new one). Same run, the best of %d interleaved rounds:'
+        % (BASELINE, NODE_ROUNDS),
+        '',
+        '| dynamics_model | node: real-time factor | node / ceiling | the old node | '
+        'old / ceiling | bound: P / (P + C) |',
+        '|---|---|---|---|---|---|',
+        '| bare publisher (the ceiling, C) | %.1f | 1.00 | | | |' % ceiling,
+    ] + ['| %s | %.1f | %.2f | %.1f | %.2f | %.2f |' % (
+        label, node_best['new: ' + label], node_best['new: ' + label] / ceiling,
+        node_best['baseline: ' + label], node_best['baseline: ' + label] / ceiling,
+        pure[label] / (pure[label] + ceiling))
+        for label, _ in NODE_MODELS] + [
+        '',
+        'The bound: per simulated second the node computes the physics (1 / P wall seconds, P '
+        'the real-time multiple of the pure model on the demo path, above) and publishes what '
+        'the ceiling publishes (1 / C); the publish call of rclpy holds the GIL, so the two '
+        'cannot overlap in one process, and the node reaches at most 1 / (1/P + 1/C): a '
+        'fraction P / (P + C) of the ceiling.',
+        '',
+        'mecanum_sim, paper, at rest, nobody on /clock: %.1f x real time (sim_time in its '
+        '/diagnostics over the wall).' % reported,
+        '',
+        'At real time (real_time_factor 1, publish_clock): the interval between wheel_states '
+        'as received by the bench over %g s (10 ms nominal), the better of %d rounds, the old '
+        'node and the new one interleaved:' % (JITTER_SECONDS, NODE_ROUNDS),
+        '',
+        '| node | p50 [ms] | p99 [ms] | max [ms] |',
+        '|---|---|---|---|',
+    ] + ['| %s | %.2f | %.2f | %.2f |' % ((who,) + min(jitter[who], key=lambda j: j[1]))
+         for who in ('baseline', 'new')] + [
         '',
         'Targets: on the demo path roller_contact >= 100x real time, the paper model '
-        '>= 400x; the node >= 50x in every model.',
-    ]
+        '>= 400x; the node >= 0.7 of the publish ceiling in every model (>= 0.5 with '
+        'roller_contact at mu 0.3), its p99 feedback interval at real time no worse than '
+        'that of the old node.',
+        '',
+        'Load: the machine was shared during this run (load average %.1f, %.1f, %.1f at its '
+        'end over 1, 5, 15 min, on %d cores): the figures are noisy, the ratios within one '
+        'round less so.' % (load + (os.cpu_count(),)),
+        '',
+    ] + NOTES
     with open(args.out, 'w') as f:
         f.write('\n'.join(lines) + '\n')
     print('wrote', args.out)
 
 
+NOTES = [
+    '## Notes: where the time of the node went',
+    '',
+    'Profiled with cProfile inside the process (the node class spun by its executor, '
+    'publish_clock, real_time_factor 0, feedback 100 Hz, 4 s; the machine shared, load '
+    'average 6-7 on 2 cores, so the absolute times are inflated):',
+    '',
+    '- The node before (paper model): of 4.0 s, the publish call of rclpy (in C: message '
+    'conversion, serialization, the DDS write) 1.7 s (42 %); the physics (the fast-path '
+    'product and the per-step pose integration) 1.3 s (32 %); filling the messages in '
+    'Python 0.25 s own time plus the per-field checks of the rosidl setters and a new '
+    'Clock and Time message per period (about 10 %); per-period bookkeeping '
+    '(context.ok(), the stamp, the watchdog) about 5 %; the executor about 2 %.',
+    '- The same publish call costs several times more inside the node (25-80 us per '
+    'message under this load) than in a tight loop of publishes (3-11 us): interleaved '
+    'with the physics its code runs cold, and the machine is shared. Not in the node code.',
+    '- Changed: the three messages are built once and refilled with unchecked fields (the '
+    'node fills them with its own floats; ros_common.unchecked), one stamp object shared by '
+    'all three, context.ok() every 16th period, diagnostics and the clock watch on timers '
+    'of their own. After: publish and physics are about 90 % of the time of the node '
+    '(roller_contact: the stick fast path 37 %, publish 24 % under cProfile).',
+    '- The publish call of rclpy holds the GIL (measured: a Python loop beside a publishing '
+    'thread ran at 6 % of its speed), so publishing cannot overlap the physics in one '
+    'process: the bound column above. Where the physics costs as much as the publishing '
+    '(every model but paper), 0.7 of the ceiling is out of reach for this design; the '
+    'physics must get cheaper first.',
+]
+
+
 if __name__ == '__main__':
-    main()
+    if len(sys.argv) == 3 and sys.argv[1] == '--ceiling':
+        _ceiling_main(float(sys.argv[2]))
+    else:
+        main()
