@@ -8,49 +8,67 @@ caller (as diff_drive_controller's `update(time, period)`), so every fault of th
 a deterministic unit test (test/test_command.py).
 
 Per update: the command timeout, the body limits (limits.TwistLimiter), the inverse
-kinematics (paper eq. 4-7, kinematics.MecanumKinematics), desaturation
-(kinematics.desaturate) and, in open loop, the odometry of the commanded twist
-(odometry.Odometry). A final finiteness guard: what comes out is always four finite numbers.
+kinematics (paper eq. 4-7, kinematics.MecanumKinematics) and desaturation
+(kinematics.desaturate). A final finiteness guard: what comes out is always four finite
+numbers. The path also schedules the stream: `tick(now_ns)` (the stream timer's) and
+`timeout(now_ns)` (the deadline timer's) say whether a wheel command is due.
+
+What the wheels were commanded comes back as a `Commanded` (wheels and twist): the node
+publishes the wheels and, in open loop, hands the twist on to the odometry
+(feedback.FeedbackPath.update_open_loop, the one writer of the pose).
 """
 
+from collections import namedtuple
 import math
 
 from .kinematics import desaturate
 
 ZERO = (0.0, 0.0, 0.0)
-# A finite twist this large could overflow the wheel speeds (1e308 * (1/r)): it is scaled
-# to its direction first, in numbers the kinematics can hold; desaturation slows it anyway.
+# A finite twist this large could overflow the wheel speeds (1e308 * (1/r)): it is taken
+# as its direction, in numbers the kinematics can hold. Its wheel speeds are far beyond
+# any max_wheel_speed the schema accepts (> 1e90 for every geometry it accepts), so it is
+# desaturated to max_wheel_speed on the fastest wheel, as a 100 m/s command is.
 _HUGE = 1e100
+
+Commanded = namedtuple('Commanded', 'wheels twist t_ns')
+Commanded.__doc__ = """What the wheels were commanded at t_ns: four rad/s, and the body twist."""
 
 
 class CommandPath:
     """
-    The cmd_vel path: `command` takes one cmd_vel, `update(now_ns)` gives the wheel speeds.
+    The cmd_vel path: `command` takes one cmd_vel, `update(now_ns)` gives the wheel command.
 
-    kinematics, limiter and max_wheel_speed are the
-    driver's; cmd_vel_timeout_ns = 0 disables the timeout; command_period_ns bounds the dt
-    the acceleration limiter may take (two periods: a clock jump or a stalled process gives
-    no full step at once). pose: an odometry.Odometry to integrate the commanded twist into
-    (open loop), or None.
+    Configured by `configure` (at construction, and again whenever the parameters change:
+    the last command and the stream's timing are kept). kinematics, limiter and
+    max_wheel_speed are the driver's; cmd_vel_timeout_ns = 0 disables the timeout;
+    command_period_ns is the stream's period, and bounds the dt the acceleration limiter
+    may take (two periods: a clock jump or a stalled process gives no full step at once).
     """
 
     NOT_FINITE = 'nan_command'
     STALE = 'stale_command'
 
     def __init__(self, kinematics, limiter, max_wheel_speed, cmd_vel_timeout_ns,
-                 command_period_ns, pose=None):
+                 command_period_ns):
+        self.target = ZERO        # the last good cmd_vel
+        self.commanded = ZERO     # the twist the wheels were last commanded
+        self.wheels = [0.0, 0.0, 0.0, 0.0]  # the wheels' last command
+        self.last_cmd_ns = None   # the time of the last good cmd_vel
+        self.last_update_ns = None  # the time of the last wheel command
+        self._off_stream = False  # whether that was sent outside the stream (not by tick)
+        self.saturations = 0      # commands scaled down to max_wheel_speed
+        self.not_finite = 0       # wheel commands the final guard replaced by zeros
+        self.configure(kinematics, limiter, max_wheel_speed, cmd_vel_timeout_ns,
+                       command_period_ns)
+
+    def configure(self, kinematics, limiter, max_wheel_speed, cmd_vel_timeout_ns,
+                  command_period_ns):
+        """Take new parameters; they apply from the next update on (the state stays)."""
         self.kinematics = kinematics
         self.limiter = limiter
         self.max_wheel_speed = max_wheel_speed
         self.cmd_vel_timeout_ns = int(cmd_vel_timeout_ns)
         self.command_period_ns = int(command_period_ns)
-        self.pose = pose
-        self.target = ZERO        # the last good cmd_vel
-        self.commanded = ZERO     # the twist the wheels were last commanded
-        self.last_cmd_ns = None   # the time of the last good cmd_vel
-        self.last_update_ns = None
-        self.saturations = 0      # commands scaled down to max_wheel_speed
-        self.not_finite = 0       # wheel commands the final guard replaced by zeros
 
     def command(self, twist, now_ns, stamp_ns=0):
         """
@@ -79,6 +97,48 @@ class CommandPath:
             return None
         return self.last_cmd_ns + self.cmd_vel_timeout_ns
 
+    def next_tick_ns(self):
+        """When the stream's next wheel command is due: a period after the last, or None."""
+        if self.last_update_ns is None:
+            return None
+        return self.last_update_ns + self.command_period_ns
+
+    def tick(self, now_ns):
+        """
+        Tick the stream at now_ns: the wheel command if one is due, else None.
+
+        The node's stream timer calls it a period after the last wheel command (the timer is
+        re-armed by each wheel command sent outside it, so a cmd_vel stream at command_rate
+        or faster is the stream itself). Due, then, unless a wheel command went out outside
+        the stream (a cmd_vel's own, the timeout's zero) less than half a period before:
+        that call is a timer event queued before the timer was re-armed, a duplicate. A
+        clock that went back: due (the command's age is unknown: zero).
+        """
+        last = self.last_update_ns
+        if last is not None and self._off_stream and 0 <= now_ns - last < \
+                self.command_period_ns // 2:
+            return None
+        out = self.update(now_ns)
+        self._off_stream = False
+        return out
+
+    def timeout(self, now_ns):
+        """
+        Give the timeout's zero at now_ns, if the deadline passed since the last command.
+
+        Else None. The node's deadline timer calls it at the deadline, so the zero goes out
+        then whatever command_rate is, once.
+        """
+        last, deadline = self.last_update_ns, self.deadline_ns()
+        if deadline is not None and deadline <= now_ns and (last is None or last < deadline):
+            return self.update(now_ns)
+        return None
+
+    @property
+    def moving(self):
+        """Whether the wheels' last command was not zero."""
+        return any(self.wheels)
+
     def active_target(self, now_ns):
         """Return the target at now_ns: the last command, or zero once it timed out (or none)."""
         if self.last_cmd_ns is None:
@@ -91,12 +151,7 @@ class CommandPath:
         return self.target
 
     def update(self, now_ns):
-        """
-        Wheel speeds to command at now_ns: a list of four finite floats (rad/s).
-
-        Also advances the open-loop pose, if any, by the twist commanded since the last
-        update (it was held for that long).
-        """
+        """Command the wheels at now_ns: returns the Commanded (four finite floats, rad/s)."""
         last = self.last_update_ns
         dt = 0.0 if last is None else (now_ns - last) * 1e-9
         self.last_update_ns = now_ns
@@ -110,18 +165,33 @@ class CommandPath:
             twist = target
         vx, vy, wz = twist
         peak = max(abs(vx), abs(vy), abs(wz))
-        if peak > _HUGE:
+        if peak > _HUGE:  # its direction, beyond any max_wheel_speed (see _HUGE)
             vx, vy, wz = vx / peak, vy / peak, wz / peak
+            w = self.kinematics.wheel_speeds(vx, vy, wz)
+            grow = 2.0 * self.max_wheel_speed / max(map(abs, w))
+            vx, vy, wz = vx * grow, vy * grow, wz * grow
         wheels, scale = desaturate(self.kinematics.wheel_speeds(vx, vy, wz),
                                    self.max_wheel_speed)
         if scale < 1.0:
             self.saturations += 1
             vx, vy, wz = vx * scale, vy * scale, wz * scale
-        if self.pose is not None and dt > 0.0:
-            self.pose.update_from_twist(*self.commanded, dt)
         w1, w2, w3, w4 = wheels
         if not math.isfinite(w1 + w2 + w3 + w4):  # final guard: never a NaN on the wheels
             self.not_finite += 1
             wheels, vx, vy, wz = [0.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0
-        self.commanded = (vx, vy, wz)
-        return wheels
+        return self._commanded(wheels, (vx, vy, wz), now_ns)
+
+    def halt(self, now_ns):
+        """
+        Zero on the wheels at once, past the limits, and forget the last command.
+
+        For a stop the limiter cannot ramp (the clock stopped: no time passes for it).
+        """
+        self.target, self.last_cmd_ns = ZERO, None
+        self.last_update_ns = now_ns
+        return self._commanded([0.0, 0.0, 0.0, 0.0], ZERO, now_ns)
+
+    def _commanded(self, wheels, twist, now_ns):
+        self.wheels, self.commanded = wheels, twist
+        self._off_stream = True  # until a tick says otherwise
+        return Commanded(wheels, twist, now_ns)

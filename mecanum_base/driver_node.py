@@ -1,18 +1,20 @@
 """mecanum_driver: cmd_vel -> four wheel speed commands; wheel_states -> odom (and /tf)."""
 
+import array
 import math
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TransformStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from . import odometry
+from .clock_watch import ClockWatch, WATCH_PERIOD_NS
 from .command import CommandPath
 from .feedback import FeedbackPath, Sample
 from .frames import frame_ids
@@ -41,12 +43,15 @@ class MecanumDriver(Node):
         self._wheel_msg = Float64MultiArray()
         self._sample = Sample()
         self._stamp = Time()
-        self.pose = odometry.Odometry()         # the one pose, integrated by either path
-        self.command = self.feedback = None
+        self.command = self.feedback = self.watch = None
         self.command_timer = self.deadline_timer = None
         self.wheel_pub = None
-        self.p = declare_schema(self, DRIVER, self._configure)
-        self._configure()
+        self.p = None
+        self._clock_offset_ns = 0      # the feed's clock offset last logged
+        self._resets_seen = 0          # encoder_resets at the last status
+        # The steady clock: the watchdog on the ROS clock, and the status, run on it.
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._configure(declare_schema(self, DRIVER, self._configure))
 
         stamped = self.p['use_stamped_cmd_vel']
         self.create_subscription(TwistStamped if stamped else Twist, 'cmd_vel',
@@ -57,7 +62,8 @@ class MecanumDriver(Node):
         self.tf_pub = self.create_publisher(TFMessage, '/tf', 10) if TFMessage else None
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_service(Trigger, 'reset_odometry', self._on_reset_odometry)
-        self.create_timer(1.0, self._publish_diagnostics)
+        self.create_timer(1.0, self._publish_diagnostics, clock=self.steady)
+        self.create_timer(WATCH_PERIOD_NS * 1e-9, self._on_watch, clock=self.steady)
         self.topic_watch = started(self, 'odometry %s' % (
             'open loop, from the commands' if self.p['open_loop'] else 'from wheel_states'), [
             cmd_vel_rule(stamped), sole_publisher('wheel_commands', 'mecanum_driver'),
@@ -65,8 +71,13 @@ class MecanumDriver(Node):
 
     # Parameters ------------------------------------------------------------------------
 
-    def _configure(self):
-        p = self.p = {name: self.get_parameter(name).value for name in self.p}
+    def _configure(self, values=None):
+        """Configure paths and timers from the parameters (a set that changes none: no-op)."""
+        names = self.p if values is None else values
+        p = {name: _plain(self.get_parameter(name).value) for name in names}
+        if p == self.p:
+            return
+        old, self.p = self.p or {}, p
         kinematics = MecanumKinematics(
             p['wheel_radius'], p['half_track_width'], p['half_wheelbase'],
             p['wheel_radius_scale'], p['lateral_scale'], p['rotation_scale'])
@@ -75,22 +86,17 @@ class MecanumDriver(Node):
             [p[axis + '.max_acceleration'] for axis in _AXES])
         period_ns = round(1e9 / p['command_rate'])
         timeout_ns = round(p['cmd_vel_timeout'] * 1e9)
+        command = (kinematics, limiter, p['max_wheel_speed'], timeout_ns, period_ns)
+        feedback = (kinematics, p['wheel_joint_names'], round(p['feedback_timeout'] * 1e9),
+                    p['max_wheel_speed'], p['wheel_position_wrap'])
         if self.command is None:
-            self.command = CommandPath(kinematics, limiter, p['max_wheel_speed'], timeout_ns,
-                                       period_ns)
-            self.feedback = FeedbackPath(kinematics, p['wheel_joint_names'], 0, 0.0,
-                                         pose=self.pose)
-        # keep the pose and the last command; the new values apply from now on
-        c = self.command
-        c.kinematics, c.limiter, c.max_wheel_speed = kinematics, limiter, p['max_wheel_speed']
-        c.cmd_vel_timeout_ns, c.command_period_ns = timeout_ns, period_ns
-        c.pose = self.pose if p['open_loop'] else None
-        f = self.feedback
-        f.kinematics = kinematics
-        f.feedback_timeout_ns = round(p['feedback_timeout'] * 1e9)
-        f.max_wheel_speed = p['max_wheel_speed']
-        f.wheel_position_wrap = p['wheel_position_wrap']
-        f.set_joint_names(p['wheel_joint_names'])  # a new mapping starts a new interval
+            self.command = CommandPath(*command)
+            self.feedback = FeedbackPath(*feedback)
+            self.watch = ClockWatch(timeout_ns)
+        else:  # the pose, the last command and the stream's timing stay
+            self.command.configure(*command)
+            self.feedback.configure(*feedback)  # a new joint mapping starts a new interval
+            self.watch.configure(timeout_ns)
         # One Odometry message, filled in place per feedback: what does not change is set here.
         odom = self._odom_msg = Odometry()
         odom.header.frame_id, odom.child_frame_id = frame_ids(p)
@@ -100,11 +106,14 @@ class MecanumDriver(Node):
             t = TransformStamped(child_frame_id=odom.child_frame_id)
             t.header.frame_id = odom.header.frame_id
             self._tf_msg = TFMessage(transforms=[t])
-        if self.command_timer is None or self.command_timer.timer_period_ns != period_ns:
-            if self.command_timer is not None:
-                self.destroy_timer(self.command_timer)
+        if self.command_timer is None:
             self.command_timer = self.create_timer(period_ns * 1e-9, self._on_command_timer)
-        self._arm_deadline()
+        elif self.command_timer.timer_period_ns != period_ns:
+            # changed in place: the tick already due still comes (a timer re-created at
+            # every change of a storm of sets would never fire)
+            self.command_timer.timer_period_ns = period_ns
+        if p['cmd_vel_timeout'] != old.get('cmd_vel_timeout'):
+            self._arm_deadline()
 
     # Commands --------------------------------------------------------------------------
 
@@ -127,7 +136,8 @@ class MecanumDriver(Node):
             else:
                 self.bad(reason, 'cmd_vel with a NaN or infinite value %r' % (v,))
             return
-        self._send_wheel_commands(now)
+        self.watch.command(self.steady.now().nanoseconds)
+        self._hand_on(self.command.update(now_ns))
         # The stream's next tick a period after this: commands that come at command_rate or
         # faster are the stream themselves, with no tick (and no CPU) in between.
         self.command_timer.reset()
@@ -135,7 +145,7 @@ class MecanumDriver(Node):
             self._arm_deadline()
 
     def _on_command_timer(self):
-        self._send_wheel_commands(self.get_clock().now())
+        self._hand_on(self.command.tick(self.get_clock().now().nanoseconds))
 
     def _arm_deadline(self):
         """
@@ -151,23 +161,44 @@ class MecanumDriver(Node):
         if deadline is None:
             return
         left_ns = deadline - self.get_clock().now().nanoseconds
-        if left_ns < 0:
+        if left_ns <= 0:
             return  # timed out already (the stream's ticks keep sending the zeros)
         self.deadline_timer = self.create_timer(max(left_ns, 1000) * 1e-9, self._on_deadline)
 
     def _on_deadline(self):
-        now = self.get_clock().now()
-        deadline = self.command.deadline_ns()
-        if deadline is not None and now.nanoseconds >= deadline:
-            self._send_wheel_commands(now)  # the zero, on time
+        # the stream timer is not re-armed here: an event of it already queued would then
+        # move its schedule on by a period (its own call comes after the re-arming)
+        self._hand_on(self.command.timeout(self.get_clock().now().nanoseconds))
         self._arm_deadline()
 
-    def _send_wheel_commands(self, now):
-        """Command the wheels now (the path: timeout, limits, kinematics, desaturation)."""
-        wheels = self.command.update(now.nanoseconds)
-        if self.command.pose is not None:  # open loop: the pose of the commanded twist
-            self._publish_odometry(now.to_msg())
-        self._wheel_msg.data = wheels
+    def _on_watch(self):
+        """Watch the ROS clock (a steady timer): a stopped clock stops the wheels."""
+        now_ns = self.get_clock().now().nanoseconds
+        steady_ns = self.steady.now().nanoseconds
+        watch, log = self.watch, self.get_logger()
+        change = watch.update(now_ns, steady_ns)
+        if change == ClockWatch.STOPPED:
+            log.error('clock stopped: the ROS clock has not moved for %.2f s of wall time '
+                      '(use_sim_time %s: no /clock?); cmd_vel times out on the wall clock '
+                      'until it moves' % (watch.still_for_ns(steady_ns) * 1e-9,
+                                          str(self.get_parameter('use_sim_time').value).lower()))
+        elif change == ClockWatch.MOVING:
+            log.info('the ROS clock moves again: the cmd_vel timeout on it')
+        if watch.expired(steady_ns) and self.command.moving:
+            log.error('clock stopped: no cmd_vel for cmd_vel_timeout of wall time, wheels '
+                      'commanded zero', throttle_duration_sec=2.0)
+            self._hand_on(self.command.halt(now_ns))
+
+    def _hand_on(self, commanded):
+        """Publish a wheel command of the command path (None: nothing due); open loop: odom."""
+        if commanded is None:
+            return
+        if self.p['open_loop']:  # the pose of the commanded twist
+            self.feedback.update_open_loop(commanded.twist, commanded.t_ns)
+            stamp = self._stamp
+            stamp.sec, stamp.nanosec = divmod(commanded.t_ns, 1_000_000_000)
+            self._publish_odometry(stamp)
+        self._wheel_msg.data = commanded.wheels
         self.wheel_pub.publish(self._wheel_msg)
 
     def send_zero(self, timeout=1.0):
@@ -205,6 +236,15 @@ class MecanumDriver(Node):
         f = self.feedback
         reason = f.update(s, now_ns)
         self.last_feedback_ns = now_ns
+        if f.clock_offset_ns != self._clock_offset_ns:
+            self._clock_offset_ns = f.clock_offset_ns
+            if f.clock_offset_ns:
+                self.get_logger().warning(
+                    "wheel_states: the feed's clock is %.3f s ahead of ours (a robot "
+                    "computer's clock set wrong?): its stamps followed" % (
+                        f.clock_offset_ns * 1e-9))
+            else:
+                self.get_logger().info("wheel_states: the feed's clock is in step with ours")
         if reason is not None:
             if reason in FeedbackPath.DROPPED:
                 self.bad(reason, 'wheel_states: %s' % f.detail)
@@ -224,13 +264,18 @@ class MecanumDriver(Node):
         elif reason == FeedbackPath.FEEDBACK_GAP:
             log.warning('wheel_states: a gap longer than feedback_timeout (feedback_gap: %d)'
                         % f.feedback_gaps, throttle_duration_sec=2.0)
-        else:
+        elif reason == FeedbackPath.CLOCK_JUMP:
+            log.warning('wheel_states: the clock jumped forward (stamps %s), the wheels did '
+                        'not: the interval taken from the encoders (clock_jumps: %d)'
+                        % ('up to t=%.3f s' % (f.newest_ns * 1e-9), f.clock_jumps),
+                        throttle_duration_sec=2.0)
+        elif reason == FeedbackPath.TIME_RESET:
             log.warning('wheel_states: the clock went back (a restarted simulation?): '
                         'odometry re-anchored at t=%.3f (time_resets: %d)'
                         % (f.newest_ns * 1e-9, f.time_resets), throttle_duration_sec=1.0)
 
     def _publish_odometry(self, stamp):
-        pose, msg = self.pose, self._odom_msg
+        pose, msg = self.feedback.pose, self._odom_msg
         x, y, vx, vy, wz = pose.x, pose.y, pose.vx, pose.vy, pose.wz
         qx, qy, qz, qw = pose.quaternion
         if not math.isfinite(x + y + vx + vy + wz + qz + qw):  # final guard: never a NaN
@@ -256,7 +301,7 @@ class MecanumDriver(Node):
     # Services and diagnostics ----------------------------------------------------------
 
     def _on_reset_odometry(self, request, response):
-        self.pose.reset()
+        self.feedback.reset_pose()
         response.success = True
         response.message = 'odometry pose reset to zero'
         self.get_logger().info(response.message)
@@ -279,17 +324,37 @@ class MecanumDriver(Node):
             'feedback_gap': f.feedback_gaps,
             'time_resets': f.time_resets,
             'wheel_commands_not_finite': c.not_finite,
+            'clock_jumps': f.clock_jumps,
+            'feedback_clock_offset': f.clock_offset_ns * 1e-9,
+            'clock_stops': self.watch.stops,
         }
         values.update(('bad_input.' + k, v) for k, v in sorted(self.bad.counts.items()))
+        resets, self._resets_seen = f.encoder_resets - self._resets_seen, f.encoder_resets
         stale = not self.p['open_loop'] and not (
             0.0 <= values['feedback_age'] <= self.p['feedback_timeout'])
-        level = DiagnosticStatus.WARN if stale or self.bad.total else DiagnosticStatus.OK
-        message = 'no wheel feedback' if stale else (
-            '%d bad inputs ignored' % self.bad.total if self.bad.total else 'ok')
+        # what is wrong, the worst first
+        warnings = [text for wrong, text in (
+            (stale, 'no wheel feedback'),
+            (resets, '%d encoder resets in the last second (an ESC rebooting?)' % resets),
+            (f.clock_offset_ns, "wheel_states' clock %.3f s ahead of ours"
+             % (f.clock_offset_ns * 1e-9)),
+            (self.bad.total, '%d bad inputs ignored' % self.bad.total)) if wrong]
+        level = DiagnosticStatus.WARN if warnings else DiagnosticStatus.OK
+        if self.watch.stopped:
+            level = DiagnosticStatus.ERROR
+            warnings.insert(0, 'clock stopped: no ROS time for %.1f s of wall time, cmd_vel '
+                            'times out on the wall clock' % (
+                                self.watch.still_for_ns(self.steady.now().nanoseconds) * 1e-9))
+        message = '; '.join(warnings) or 'ok'
         msg = DiagnosticArray()
         msg.header.stamp = now.to_msg()
         msg.status = [diagnostic_status(self.get_fully_qualified_name(), level, message, values)]
         self.diag_pub.publish(msg)
+
+
+def _plain(value):
+    """Give a parameter's value as the schema has it (rclpy hands double arrays as array)."""
+    return list(value) if isinstance(value, array.array) else value
 
 
 def _diagonal(six):

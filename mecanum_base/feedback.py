@@ -9,10 +9,11 @@ a sample stamped zero), so every fault of this path is a deterministic unit test
 (test/test_feedback.py).
 
 Per sample: our four joints picked by name, the array lengths and finiteness checked, then
-the order of stamps (stale and repeated samples dropped, a time reset detected), then the
-interval since the last sample: wrapped increments unwrapped, encoder resets detected per
-wheel, gaps, and the forward kinematics (paper eq. 8-11) of the interval integrated on the
-arc (odometry.Odometry, SE(2) exponential).
+the stamp against our clock (a stamp from the future dropped, a feed's clock ahead of ours
+followed), the order of stamps (stale and repeated samples dropped, a time reset detected),
+then the interval since the last sample: wrapped increments unwrapped, encoder resets
+detected per wheel, gaps and clock jumps, and the forward kinematics (paper eq. 8-11) of
+the interval integrated on the arc (odometry.Odometry, SE(2) exponential).
 """
 
 import math
@@ -80,37 +81,54 @@ class FeedbackPath:
       arc, so no distance is lost; with speeds only not integrated. Counted.
     - wheel_position_wrap > 0: encoders that count modulo it (2 pi for an angle sensor);
       an increment is taken modulo the wrap, the one nearest what the speeds say.
+    - Stamps ahead: a sample stamped more than feedback_timeout ahead of our clock (now_ns)
+      is dropped; two in a row, in order and ahead by the same (within feedback_timeout),
+      are the feed's clock being ahead of ours: its offset (clock_offset_ns) is followed.
+    - Clock jumps: a gap across which the increments fit the speeds over a short interval
+      (at most feedback_timeout), not the stamps' long one, is the feed's clock jumping
+      forward: the increments are integrated; counted, not taken for encoder resets.
+
+    The pose (an odometry.Odometry) is this path's: from wheel feedback, or in open loop
+    from the commanded twists handed on (`update_open_loop`). Configured by `configure`.
     """
 
     JOINT_NAMES = 'joint_names'
     ARRAY_LENGTHS = 'array_lengths'
     NOT_FINITE = 'nan_feedback'
     STAMP_NOT_INCREASING = 'stamp_not_increasing'
+    STAMP_IN_FUTURE = 'stamp_in_future'
     IMPLAUSIBLE = 'implausible_feedback'
     DROPPED = frozenset((JOINT_NAMES, ARRAY_LENGTHS, NOT_FINITE, STAMP_NOT_INCREASING,
-                         IMPLAUSIBLE))
+                         STAMP_IN_FUTURE, IMPLAUSIBLE))
     ENCODER_RESET = 'encoder_reset'
     FEEDBACK_GAP = 'feedback_gap'
     TIME_RESET = 'time_reset'
-    HANDLED = frozenset((ENCODER_RESET, FEEDBACK_GAP, TIME_RESET))
+    CLOCK_JUMP = 'clock_jump'
+    CLOCK_AHEAD = 'clock_ahead'
+    HANDLED = frozenset((ENCODER_RESET, FEEDBACK_GAP, TIME_RESET, CLOCK_JUMP, CLOCK_AHEAD))
 
     def __init__(self, kinematics, joint_names, feedback_timeout_ns, max_wheel_speed,
-                 wheel_position_wrap=0.0, pose=None):
-        self.kinematics = kinematics
-        self.feedback_timeout_ns = int(feedback_timeout_ns)
-        self.max_wheel_speed = max_wheel_speed
-        self.wheel_position_wrap = wheel_position_wrap
-        self.pose = Odometry() if pose is None else pose
+                 wheel_position_wrap=0.0):
+        self.pose = Odometry()    # the one pose: this path is its only writer
         self.slip = 0.0
         self.encoder_resets = 0   # wheels found restarted
         self.feedback_gaps = 0
         self.time_resets = 0
+        self.clock_jumps = 0      # the feed's stamps jumped forward, the wheels did not
+        self.clock_offset_ns = 0  # how far the feed's clock is ahead of ours (followed)
         self.detail = ''          # what was wrong with the last dropped sample
         self.joint_names = None
-        self.set_joint_names(joint_names)
+        self._held = None         # open loop: (t, twist) commanded last
+        self.configure(kinematics, joint_names, feedback_timeout_ns, max_wheel_speed,
+                       wheel_position_wrap)
 
-    def set_joint_names(self, joint_names):
-        """Our four joints, in wheel order; a new mapping starts a new interval."""
+    def configure(self, kinematics, joint_names, feedback_timeout_ns, max_wheel_speed,
+                  wheel_position_wrap=0.0):
+        """Take new parameters (the pose stays); a new joint mapping starts a new interval."""
+        self.kinematics = kinematics
+        self.feedback_timeout_ns = int(feedback_timeout_ns)
+        self.max_wheel_speed = max_wheel_speed
+        self.wheel_position_wrap = wheel_position_wrap
         names = list(joint_names)
         if names != self.joint_names:
             self.joint_names = names
@@ -121,6 +139,23 @@ class FeedbackPath:
         """Forget the last sample: the next one starts a new interval (the pose stays)."""
         self._t = self._q = self._w = None
         self._behind = None  # (t, q, w) of a sample far behind: a time reset, if confirmed
+        self._ahead = None   # (t, lead) of a sample far ahead: the feed's clock, if confirmed
+
+    def reset_pose(self):
+        """Pose and twist back to zero (the timeline stays)."""
+        self.pose.reset()
+
+    def update_open_loop(self, twist, t_ns):
+        """
+        Open loop: the wheels were commanded twist at t_ns; integrate the one held until then.
+
+        The twist commanded before is taken as held from its time to t_ns, and is the pose's
+        twist then (a clock that went back integrates nothing).
+        """
+        held = self._held
+        self._held = (t_ns, tuple(twist))
+        if held is not None and t_ns > held[0]:
+            self.pose.update_from_twist(*held[1], (t_ns - held[0]) * 1e-9)
 
     @property
     def newest_ns(self):
@@ -166,11 +201,43 @@ class FeedbackPath:
             self.detail = 'wheel speeds beyond %g rad/s' % bound
             return self.IMPLAUSIBLE
         t = sample.stamp_ns or now_ns
+        lead = t - now_ns
+        ahead = self._beyond_our_clock(t, lead)
+        if ahead == self.STAMP_IN_FUTURE:
+            return ahead
         prev_t = self._t
         if prev_t is not None and t <= prev_t:
-            return self._behind_newest(t, q, w, prev_t)
-        self._behind = None
-        return self._interval(t, q, w)
+            result = self._behind_newest(t, q, w, prev_t)
+        else:
+            self._behind = None
+            result = self._interval(t, q, w)
+        if result not in self.DROPPED and lead <= self.feedback_timeout_ns:
+            self.clock_offset_ns = 0  # taken, in step with our clock
+        return ahead if result is None else result
+
+    def _beyond_our_clock(self, t, lead):
+        """
+        Check a sample's lead on our clock: None (take it), STAMP_IN_FUTURE or CLOCK_AHEAD.
+
+        More than feedback_timeout ahead of our clock (beyond the feed's offset already
+        followed) is a stamp from the future: dropped. The second in a row, in order, ahead
+        by the same within feedback_timeout, is the feed's clock being ahead of ours (a
+        robot computer's clock set wrong): its offset is followed from then on (the sample
+        is taken; its stamps are kept, never stamped back). A sample in step with our clock
+        taken again ends the offset.
+        """
+        timeout = self.feedback_timeout_ns
+        if lead - self.clock_offset_ns <= timeout:
+            self._ahead = None
+            return None
+        first = self._ahead
+        if first is not None and t > first[0] and abs(lead - first[1]) <= timeout:
+            self._ahead = None
+            self.clock_offset_ns = lead
+            return self.CLOCK_AHEAD
+        self._ahead = (t, lead)
+        self.detail = 'stamp %.3f s ahead of our clock' % (lead * 1e-9)
+        return self.STAMP_IN_FUTURE
 
     def _behind_newest(self, t, q, w, prev_t):
         """Take a sample not newer than the newest: stale, repeated, or a time reset."""
@@ -200,6 +267,11 @@ class FeedbackPath:
         result = None
         if q is not None and prev_q is not None:
             dq, resets = self._increments(q, prev_q, w, prev_w, dt)
+            if resets and gap and self._clock_jumped(q, prev_q, w, prev_w):
+                # the stamps jumped forward, not the wheels: the encoders say how far
+                self.clock_jumps += 1
+                result = self.CLOCK_JUMP
+                dq, resets, gap = [a - b for a, b in zip(q, prev_q)], 0, False
             if resets:
                 self.encoder_resets += resets
                 if w is None or prev_w is None or gap:
@@ -229,6 +301,28 @@ class FeedbackPath:
         self.slip = self.kinematics.slip(w_end)
         self.pose.update(displacement, twist)
         return result
+
+    def _clock_jumped(self, q, prev_q, w, prev_w):
+        """
+        Whether the increments of a long interval fit the speeds over a short one instead.
+
+        Each wheel turned what its mean speed gives over one common dt' of at most
+        feedback_timeout (the least-squares dt', each wheel within the reset test's slack):
+        the stamps jumped forward (a clock jump), not the encoders (an ESC reboot, after
+        which the increments fit no common forward dt').
+        """
+        if w is None or prev_w is None or self.wheel_position_wrap > 0.0:
+            return False
+        dq = [a - b for a, b in zip(q, prev_q)]
+        mean = [(a + b) * 0.5 for a, b in zip(w, prev_w)]
+        norm = sum(m * m for m in mean)
+        if not norm > 0.0:
+            return False
+        dt = sum(d * m for d, m in zip(dq, mean)) / norm
+        if not 0.0 < dt <= self.feedback_timeout_ns * 1e-9:
+            return False
+        return all(abs(d - m * dt) <= RESET_SLACK + 0.5 * max(abs(a), abs(b)) * dt
+                   for d, m, a, b in zip(dq, mean, w, prev_w))
 
     def _increments(self, q, prev_q, w, prev_w, dt):
         """

@@ -39,12 +39,17 @@ def spin(node, done=None):
     spin() holds a core at 100 % and does not see SIGINT. The signals only end the loop;
     the node is destroyed and rclpy shut down after it, so no callback runs on a context
     that is gone (rclpy's own handler shuts the context down under a running callback).
+    After a signal ended it, SIGINT and SIGTERM are ignored: the process is stopping, and
+    its clean-up (the driver's zero command) runs once and to its end, however many more
+    come (a signal left to its default action would end the process by it, code -2).
     """
     executor = make_executor()
     executor.add_node(node)
     stop = Future() if done is None else done
+    signalled = []
 
     def on_signal(signum, frame):
+        signalled.append(signum)
         if not stop.done():
             stop.set_result(signum)
 
@@ -56,13 +61,13 @@ def spin(node, done=None):
         pass
     finally:
         for sig, handler in previous.items():
-            signal.signal(sig, handler)
+            signal.signal(sig, signal.SIG_IGN if signalled else handler)
         executor.remove_node(node)
         executor.shutdown()
 
 
 def _exit_quietly(signum, frame):
-    """End the process now, quietly: a signal while it starts or stops (a second Ctrl-C)."""
+    """End the process now, quietly: a signal while it starts up."""
     os._exit(0)
 
 
@@ -71,9 +76,9 @@ def main_for(node_class):
     Make a console-script main() that runs one node of node_class.
 
     On SIGINT or SIGTERM the node is destroyed (the driver's destroy_node sends its zero
-    wheel command and waits for its delivery) and the process exits with code 0. Outside
-    spin() (starting up, stopping) a signal ends the process at once, quietly, code 0: a
-    second Ctrl-C does not wait for the clean-up.
+    wheel command and waits for its delivery, at most a second) and the process exits with
+    code 0; more signals while it stops are ignored. While it starts up a signal ends the
+    process at once, quietly, code 0.
     """
     def main(args=None):
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)

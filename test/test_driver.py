@@ -219,6 +219,49 @@ def driver(node, namespace, launch):
     return start
 
 
+class SimClock:
+    """The test's /clock, in the test's namespace (the driver's /clock is remapped to it)."""
+
+    def __init__(self, node, namespace, t_ns=100 * NS_PER_S):
+        self.pub = node.publisher(Clock, namespace + '/clock')
+        self.t_ns = t_ns
+        self.published_at = None  # time.monotonic() of the last publish
+
+    def set_to(self, t_ns):
+        """Publish the clock at t_ns."""
+        self.t_ns = t_ns
+        sec, nsec = divmod(t_ns, NS_PER_S)
+        self.pub.publish(Clock(clock=Time(sec=sec, nanosec=nsec)))
+        self.published_at = time.monotonic()
+
+    def advance(self, dt_ns):
+        """Move the clock on by dt_ns and publish it."""
+        self.set_to(self.t_ns + dt_ns)
+
+
+@pytest.fixture
+def clocked(node, namespace, driver):
+    """
+    Start a driver on the test's own /clock: (driver, SimClock), the clock at 100 s.
+
+    The driver's stream starts with the first /clock it hears (its timers are of ROS time,
+    0 until then): that first tick says the clock has come.
+    """
+    def start(**params):
+        d = driver(use_sim_time=True, extra_args=['-r', '/clock:=%s/clock' % namespace],
+                   **params)
+        clock = SimClock(node, namespace)
+        assert node.wait_for_subscribers(clock.pub)
+        assert wait_until(lambda: clock.set_to(clock.t_ns) or len(d.wheels) > 0, 10.0), \
+            d.proc.output()
+        # the ticks of the clock's first values: none is due once they are sent
+        n = len(d.wheels)
+        clock.advance(round(PERIOD * NS_PER_S))
+        assert d.wheels.wait_count(n + 1)
+        return d, clock
+    return start
+
+
 # Commands --------------------------------------------------------------------------------
 
 @pytest.mark.parametrize('paper, r_times_w', [
@@ -375,55 +418,45 @@ def test_twist_stamped(driver, node):
     assert d.wait_wheels(KIN.inverse(0.1, -0.2, 0.3)) is not None, d.proc.output()
 
 
-def test_sim_time_timeout_and_stream_follow_the_clock(driver, node, namespace):
-    # /clock remapped into the test's namespace, so no other node hears this clock
-    d = driver(use_sim_time=True, extra_args=['-r', '/clock:=%s/clock' % namespace])
-    clock = node.publisher(Clock, namespace + '/clock')
-    assert node.wait_for_subscribers(clock)
+def test_sim_time_stream_and_timeout_follow_the_clock(clocked):
+    """
+    Under use_sim_time the stream and the timeout are of simulated time, step by step.
 
-    def tick(t_ns):
-        sec, nsec = divmod(t_ns, NS_PER_S)
-        clock.publish(Clock(clock=Time(sec=sec, nanosec=nsec)))
-
-    t_ns = 100 * NS_PER_S
-    for _ in range(20):  # the time source's subscription is best effort: say it often
-        tick(t_ns)
-        time.sleep(0.01)
+    The test's /clock moves a period (or half of one) at a time and waits for what that
+    step sends: a tick a period after the last wheel command, the timeout's zero exactly
+    cmd_vel_timeout of simulated time after the command (the command came at the clock's
+    last value: time under a /clock moves in its steps).
+    """
+    d, clock = clocked()
     w = KIN.inverse(0.2, 0.0, 0.1)
+    d.wheels.clear()
     d.send(0.2, 0.0, 0.1)
     assert d.wait_wheels(w) is not None  # at once, whatever the clock
-    # the clock stands still for longer than the timeout: no stream, and no timeout
-    d.wheels.clear()
-    time.sleep(2 * D['cmd_vel_timeout'])
-    assert len(d.wheels) <= 1
-    # 0.4 s of simulated time: the stream at 50 Hz of it, still the command
-    for _ in range(40):
-        t_ns += 10_000_000
-        tick(t_ns)
-        time.sleep(0.005)
-    time.sleep(0.1)
+    period_ns = round(PERIOD * NS_PER_S)
+    steps = round(D['cmd_vel_timeout'] / PERIOD)  # the deadline falls on the last step
+    for k in range(1, steps + 1):
+        clock.advance(period_ns)
+        assert d.wheels.wait_count(1 + k), (k, d.proc.output())
     with d.wheels.cond:
         msgs = list(d.wheels.messages)
-    assert 0.4 / PERIOD - 3 <= len(msgs) <= 0.4 / PERIOD + 2
-    assert all(np.allclose(m.data, w, rtol=0, atol=1e-12) for m in msgs), \
-        [list(m.data) for m in msgs]
-    # past the timeout in simulated time: zeros
-    for _ in range(20):
-        t_ns += 10_000_000
-        tick(t_ns)
-        time.sleep(0.005)
-    assert d.wait_wheels(np.zeros(4)) is not None
+    assert len(msgs) == 1 + steps
+    assert all(np.allclose(m.data, w, rtol=0, atol=1e-12) for m in msgs[:-1])
+    assert not any(msgs[-1].data)  # the timeout's zero, on its step and once
+    # half a period a step: a tick every second step, none in between
+    for k in range(1, 11):
+        clock.advance(period_ns // 2)
+        if k % 2 == 0:
+            assert d.wheels.wait_count(1 + steps + k // 2), k
+    assert len(d.wheels) == 1 + steps + 5
     # a command, then the clock jumps back (a restarted simulation): the command's age is
     # unknown, so it is not held until the clock catches up with it
+    d.wheels.clear()
     d.send(0.2, 0.0, 0.1)
     assert d.wait_wheels(w) is not None
-    d.wheels.clear()
-    t_ns = 50 * NS_PER_S
-    for _ in range(10):
-        t_ns += 10_000_000
-        tick(t_ns)
-        time.sleep(0.005)
-    assert d.wait_wheels(np.zeros(4)) is not None
+    n = len(d.wheels)
+    clock.set_to(clock.t_ns - 50 * NS_PER_S)
+    assert d.wheels.wait_count(n + 1)
+    assert not any(d.wheels.last.data)
 
 
 def _tf_at(tf, t_ns, frames, timeout=10.0):
@@ -870,6 +903,41 @@ def test_parameters_described_with_ranges(driver, node):
     rng = by_name['wheel_radius'].floating_point_range[0]
     assert (rng.from_value, rng.to_value) == (lo, hi)
     assert by_name['use_stamped_cmd_vel'].read_only
+
+
+def test_command_rate_storm_keeps_the_stream(driver, node):
+    """
+    Keep the stream under 200 sets/s of command_rate (50 <-> 100 Hz, the parameter service).
+
+    At least the lower rate: a timer re-created at every change would never fire.
+    """
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    d = driver(cmd_vel_timeout=0.0)
+    w = KIN.inverse(0.1, 0.0, 0.0)
+    d.send(0.1, 0.0, 0.0)
+    assert d.wait_wheels(w) is not None
+    client = node.node.create_client(SetParameters, d.name + '/set_parameters')
+    try:
+        assert client.wait_for_service(timeout_sec=10.0)
+        assert node.set_parameters(d.name, {'command_rate': 50.0})[0].successful
+        requests = [SetParameters.Request(parameters=[Parameter(
+            'command_rate', value=rate).to_parameter_msg()]) for rate in (50.0, 100.0)]
+        d.wheels.clear()
+        start = time.monotonic()
+        futures = []
+        for i in range(400):  # 2 s at 200 sets/s
+            futures.append(client.call_async(requests[i % 2]))
+            time.sleep(max(0.0, start + (i + 1) * 0.005 - time.monotonic()))
+        end = time.monotonic()
+        assert wait_until(lambda: all(f.done() for f in futures), 10.0)
+        assert all(r.successful for f in futures for r in f.result().results)
+    finally:
+        node.node.destroy_client(client)
+    with d.wheels.cond:
+        ticks = [t for t in d.wheels.times if start <= t <= end]
+    assert len(ticks) >= int(50.0 * (end - start)) - 1, (len(ticks), end - start)
+    assert all(np.allclose(m.data, w, rtol=0, atol=1e-12) for m in d.wheels.messages)
 
 
 def test_rate_and_timeout_changed_at_run_time(driver, node):

@@ -11,6 +11,7 @@ import math
 import signal
 import time
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Twist
 from mecanum_base.harness import diagnostics, NodeProcess, wait_until
 from mecanum_base.params import BY_NAME
@@ -18,11 +19,14 @@ from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
 import test_driver
-from test_driver import _ns, assert_no_jump, assert_pose, D, KIN, NS_PER_S, play, T0_NS
+from test_driver import _ns, assert_no_jump, assert_pose, D, KIN, NS_PER_S, PERIOD, play, \
+    T0_NS
 from test_odometry import closed_form
 
 # the same fixtures as test_driver's: a test node, /diagnostics, drivers of the test's own
+# (on the wall clock, or on the test's /clock)
 node, diag, driver = test_driver.node, test_driver.diag, test_driver.driver
+clocked = test_driver.clocked
 
 R, MAX_W = D['wheel_radius'], D['max_wheel_speed']
 
@@ -64,6 +68,35 @@ def test_zero_command_on_node_destruction(test_node, namespace):
     assert wait_until(lambda: not any(wheels.last.data), 2.0), list(wheels.last.data)
 
 
+@pytest.mark.parametrize('first', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_any_number_of_signals_while_stopping(driver, first):
+    """
+    Exit 0 under more signals while stopping, and send the zero once, last.
+
+    Ctrl-C, then more SIGINT and SIGTERM from 0.05 to 0.3 s after it (an impatient user, a
+    launch escalating): never the signal's exit code.
+    """
+    d = driver(cmd_vel_timeout=0.0)  # the command holds until the end
+    w = KIN.wheel_speeds(0.3, 0.1, 0.5)
+    d.send(0.3, 0.1, 0.5)
+    m = d.wait_wheels(w)
+    assert m is not None
+    proc = d.proc.proc
+    start = time.monotonic()
+    proc.send_signal(first)
+    for k, delay in enumerate((0.05, 0.1, 0.15, 0.2, 0.25, 0.3)):
+        time.sleep(max(0.0, start + delay - time.monotonic()))  # the schedule of the signals
+        if proc.poll() is not None:
+            break
+        proc.send_signal(signal.SIGTERM if k % 2 else signal.SIGINT)
+    assert proc.wait(15.0) == 0, d.proc.output()
+    assert wait_until(lambda: not any(d.wheels.last.data), 2.0), list(d.wheels.last.data)
+    with d.wheels.cond:
+        after = d.wheels.messages[d.wheels.messages.index(m):]
+    assert [i for i, x in enumerate(after) if not any(x.data)] == [len(after) - 1]
+    assert 'Traceback' not in d.proc.output(), d.proc.output()
+
+
 def test_second_ctrl_c_exits_quietly(driver):
     d = driver()
     d.proc.proc.send_signal(signal.SIGINT)
@@ -100,6 +133,92 @@ def test_timeout_zero_whatever_the_command_rate(driver):
     # without the deadline timer the zero came with the first tick after the timeout:
     # anywhere up to a period (1 s) late
     assert timeout - 0.25 <= took <= timeout + 0.02 + 0.25, took
+
+
+# A clock that stops ------------------------------------------------------------------------
+
+# The bound on the zero after the ROS clock stopped (docs/faults.md): the watchdog runs on the
+# steady clock every 20 ms, sees the last tick and the stop each up to a period late, so this
+# leaves delivery (the clock's to the driver, the zero's back) 60 ms.
+CLOCK_STOP_BOUND = D['cmd_vel_timeout'] + 0.1
+
+
+def first_zero_after(wheels, m):
+    """Arrival time (monotonic) of the first zero wheel command after message m, or None."""
+    def found():
+        with wheels.cond:
+            i = wheels.messages.index(m)
+            return next((wheels.times[k] for k in range(i, len(wheels.messages))
+                         if not any(wheels.messages[k].data)), None)
+    wait_until(found, CLOCK_STOP_BOUND + 3.0)
+    return found()
+
+
+def test_no_clock_at_all_the_command_times_out_on_the_wall_clock(
+        driver, node, namespace, diag):
+    """
+    Time a command out on the wall clock under use_sim_time and no /clock.
+
+    (A sim that died, use_sim_time set by mistake.) One cmd_vel, and its zero within
+    cmd_vel_timeout + 0.1 s of wall time; the status ERROR "clock stopped", at 1 Hz of wall
+    time; recovered by itself when a clock comes.
+    """
+    d = driver(use_sim_time=True, extra_args=['-r', '/clock:=%s/clock' % namespace])
+    status = diagnostics(diag, d.name, lambda v: v['_level'] == DiagnosticStatus.ERROR)
+    assert status is not None and status['_message'].startswith('clock stopped'), status
+    w = KIN.wheel_speeds(0.3, 0.0, 0.0)
+    sent = time.monotonic()
+    d.send(0.3, 0.0, 0.0)
+    m = d.wait_wheels(w)
+    assert m is not None, d.proc.output()
+    zero = first_zero_after(d.wheels, m)
+    assert zero is not None, d.proc.output()
+    assert D['cmd_vel_timeout'] <= zero - sent <= CLOCK_STOP_BOUND, zero - sent
+    assert d.proc.output().count('clock stopped: the ROS clock has not moved') == 1
+    # the status goes on at the steady clock's 1 Hz (three more, all ERROR)
+    n = len(diag)
+    assert wait_until(lambda: sum(1 for msg in diag.messages[n:] for st in msg.status
+                                  if st.name == d.name) >= 3, 5.0)
+    assert all(st.level == DiagnosticStatus.ERROR for msg in diag.messages[n:]
+               for st in msg.status if st.name == d.name)
+    # a clock comes: the driver recovers by itself
+    clock = test_driver.SimClock(node, namespace)
+    assert node.wait_for_subscribers(clock.pub)
+    n = len(diag)
+    assert wait_until(lambda: clock.advance(10_000_000) or any(
+        st.name == d.name and st.level != DiagnosticStatus.ERROR
+        for msg in diag.messages[n:] for st in msg.status), 10.0)
+    assert 'the ROS clock moves again' in d.proc.output()
+
+
+def test_a_clock_that_stops_stops_the_wheels(clocked):
+    """
+    Stop the wheels when the sim's /clock stops under a running command (the sim killed).
+
+    The zero within cmd_vel_timeout + 0.1 s of wall time after the clock's last tick,
+    before the command timed out in simulated time.
+    """
+    d, clock = clocked()
+    w = KIN.wheel_speeds(0.3, 0.1, 0.0)
+    d.send(0.3, 0.1, 0.0)
+    m = d.wait_wheels(w)
+    assert m is not None
+    # the clock runs on for a few periods of simulated time (far from the deadline), at
+    # the pace of the stream: each tick waited for
+    period_ns = round(PERIOD * NS_PER_S)
+    for _ in range(5):
+        n = len(d.wheels)
+        clock.advance(period_ns)
+        assert d.wheels.wait_count(n + 1)
+    stopped = clock.published_at  # and then no more
+    zero = first_zero_after(d.wheels, m)
+    assert zero is not None, d.proc.output()
+    assert D['cmd_vel_timeout'] <= zero - stopped <= CLOCK_STOP_BOUND, zero - stopped
+    with d.wheels.cond:
+        i = d.wheels.messages.index(m)
+        held = d.wheels.messages[i:-1]
+    assert all(np.allclose(x.data, w, rtol=0, atol=1e-12) for x in held)
+    assert 'clock stopped' in d.proc.output()
 
 
 # Stamped commands ------------------------------------------------------------------------
@@ -150,6 +269,9 @@ def test_one_wheels_encoder_reset(driver, diag):
     assert_no_jump(d, twist)
     status = diagnostics(diag, d.name, lambda v: v.get('encoder_resets', 0) >= 1)
     assert status is not None and status['encoder_resets'] == 1, status
+    # the first status that has seen it says so (WARN), though nothing else is wrong
+    assert status['_level'] == DiagnosticStatus.WARN, status
+    assert 'encoder resets' in status['_message'], status
     assert 'encoder restarted' in d.proc.output()
 
 
@@ -198,6 +320,31 @@ def test_odom_stamps_never_go_backwards(driver):
     with d.odom.cond:
         t = [_ns(m.header.stamp) for m in d.odom.messages]
     assert t == sorted(set(t))
+
+
+def test_a_stamp_from_the_future_is_dropped(driver, node, diag):
+    """
+    Drop one sample stamped 10 s ahead of the driver's clock; odom never stamped ahead.
+
+    The feed is stamped by the test node's clock (the same system clock as the driver's).
+    """
+    d = driver()
+    twist = (0.2, 0.0, 0.0)
+    w = np.array(KIN.wheel_speeds(*twist))
+    t0 = node.node.get_clock().now().nanoseconds
+    stamps = play(d, twist, 10, t0_ns=t0)
+    future = stamps[-1] + 10 * NS_PER_S
+    d.feedback(future, w * ((future - t0) / NS_PER_S), w)
+    t = stamps[-1] + 10_000_000
+    d.feedback(t, w * ((t - t0) / NS_PER_S), w)
+    m = d.odom_at(t)
+    assert m is not None, d.proc.output()
+    assert_pose(m, closed_form(*twist, 0.11), 11, 1.0)  # from the last good one, no reset
+    with d.odom.cond:
+        assert max(_ns(x.header.stamp) for x in d.odom.messages) == t
+    status = diagnostics(diag, d.name, lambda v: v.get('bad_input.stamp_in_future', 0) >= 1)
+    assert status is not None and status['bad_input.stamp_in_future'] == 1, status
+    assert status['time_resets'] == 0 and status['feedback_clock_offset'] == 0.0, status
 
 
 # The sim killed and respawned under a moving base ----------------------------------------

@@ -17,7 +17,7 @@ from mecanum_base.feedback import FeedbackPath, RESET_SLACK, Sample
 from mecanum_base.kinematics import MecanumKinematics, NULL_DIRECTION
 import numpy as np
 import pytest
-from test_odometry import angle_diff, closed_form, step_tol
+from test_odometry import angle_diff, closed_form, EPS, step_tol
 
 KIN = MecanumKinematics(0.05, 0.2, 0.15)
 JOINTS = ['fr', 'fl', 'rl', 'rr']
@@ -174,10 +174,10 @@ def test_new_joint_mapping_starts_a_new_interval():
     f = make()
     feed(f, TWIST, stream(1))
     at = pose_of(f)
-    f.set_joint_names(['fl', 'fr', 'rl', 'rr'])
+    f.configure(KIN, ['fl', 'fr', 'rl', 'rr'], TIMEOUT, MAX_W)
     assert f.update(sample(T0 + 20 * MS, w * 0.02, w), NOW) is None
     assert pose_of(f) == at
-    f.set_joint_names(['fl', 'fr', 'rl', 'rr'])  # the same again: nothing restarts
+    f.configure(KIN, ['fl', 'fr', 'rl', 'rr'], TIMEOUT, MAX_W)  # the same again: nothing restarts
     assert f.update(sample(T0 + 30 * MS, w * 0.03, w), NOW) is None
     assert pose_of(f) != at
 
@@ -397,3 +397,133 @@ def test_without_wrap_a_wrapping_encoder_is_a_reset():
     assert FeedbackPath.ENCODER_RESET in results
     # each wrap interval is then taken from the speeds: still no jump, the distance kept
     assert_pose(f, closed_form(*twist, 1.0), 100)
+
+
+# Stamps ahead of our clock ---------------------------------------------------------------
+
+def test_one_sample_from_the_future_is_dropped():
+    """A sample stamped far ahead of our clock: dropped, counted; the timeline untouched."""
+    w = KIN.inverse(*TWIST)
+    f = make()
+    now = T0 + 10 * S  # our clock, 10 s after the stream's first stamp
+    for t in stream(10):
+        assert f.update(sample(t, w * ((t - T0) / S), w), now) is None
+    for ahead in [TIMEOUT + 1, 10 * S, 10 ** 6 * S]:  # +0.5 s, +10 s, +1e6 s
+        newest, at = f.newest_ns, pose_of(f)
+        t = now + ahead
+        assert f.update(sample(t, w * ((t - T0) / S), w), now) == FeedbackPath.STAMP_IN_FUTURE
+        assert f.newest_ns == newest and pose_of(f) == at and f.clock_offset_ns == 0
+        # the next good one: the interval from the last good, no time reset
+        t = newest + 10 * MS
+        assert f.update(sample(t, w * ((t - T0) / S), w), now) is None
+    assert f.time_resets == 0
+    assert_pose(f, closed_form(*TWIST, (f.newest_ns - T0) / S), 13)
+    # within feedback_timeout ahead is taken (clocks a little apart)
+    t = now + TIMEOUT
+    assert f.update(sample(t, w * ((t - T0) / S), w), now) in (
+        None, FeedbackPath.FEEDBACK_GAP, FeedbackPath.CLOCK_JUMP)
+
+
+def test_a_feed_whose_clock_is_ahead_is_followed():
+    """Two in a row ahead by the same: the feed's clock is ahead of ours; followed, in order."""
+    w = KIN.inverse(*TWIST)
+    offset = 3600 * S  # the robot computer's clock an hour ahead
+    f = make()
+    now = 100 * S
+    results, stamps = [], []
+    for i in range(20):
+        now += 10 * MS
+        t = now + offset
+        results.append(f.update(sample(t, w * (i * 0.01), w), now))
+        stamps.append(f.newest_ns)
+    assert results[0] == FeedbackPath.STAMP_IN_FUTURE
+    assert results[1] == FeedbackPath.CLOCK_AHEAD and all(r is None for r in results[2:])
+    assert f.clock_offset_ns == offset
+    assert stamps[1:] == sorted(set(stamps[1:])) and stamps[1] == 100 * S + 20 * MS + offset
+    assert_pose(f, closed_form(*TWIST, 0.18), 18)  # from the second on, each interval once
+    # the feed's clock set right again: in step with ours, taken as a time reset (the
+    # one place stamps go back), the offset ended
+    for i in range(20, 23):
+        now += 10 * MS
+        f.update(sample(now, w * (i * 0.01), w), now)
+    assert f.clock_offset_ns == 0 and f.time_resets == 1
+
+
+def test_samples_ahead_that_disagree_are_each_dropped():
+    """Stamps ahead by different amounts (garbage, not a clock): none is followed."""
+    w = KIN.inverse(*TWIST)
+    f = make()
+    now = 100 * S
+    for k, ahead in enumerate([10 * S, 20 * S, 11 * S, 10 ** 6 * S, 40 * S]):
+        now += 10 * MS
+        assert f.update(sample(now + ahead, w * (k * 0.01), w), now) == \
+            FeedbackPath.STAMP_IN_FUTURE
+    assert f.newest_ns is None and f.clock_offset_ns == 0
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.booleans(), st.integers(0, 10 ** 6)), min_size=1, max_size=40))
+def test_odom_stamps_never_go_backwards_nor_far_ahead(events):
+    """
+    Any mix of good samples and samples far ahead: the stamps taken never go back.
+
+    (Back only by a time reset.) None is taken more than feedback_timeout ahead of our
+    clock beyond the offset of a feed's clock confirmed ahead (two in a row, consistent).
+    """
+    w = KIN.inverse(*TWIST)
+    f = make()
+    now = 100 * S
+    last = None
+    for i, (ahead, secs) in enumerate(events):
+        now += 10 * MS
+        t = now + (TIMEOUT + 1 + secs * S if ahead else 0)
+        resets = f.time_resets
+        f.update(sample(t, w * (i * 0.01), w), now)
+        if f.newest_ns != last:  # taken
+            # back only by a time reset (the feed's clock set back into step with ours)
+            assert last is None or f.newest_ns > last or f.time_resets == resets + 1
+            assert f.newest_ns - now <= TIMEOUT + f.clock_offset_ns
+            last = f.newest_ns
+
+
+# Clock jumps -----------------------------------------------------------------------------
+
+def test_a_forward_clock_jump_is_not_an_encoder_reset():
+    """The stamps jump 3 h ahead, the wheels turn on as ever: a clock jump, the encoders'."""
+    w = KIN.inverse(*TWIST)
+    f = make()
+    times = stream(50)
+    feed(f, TWIST, times)
+    jump = 3 * 3600 * S
+    after = [t + jump + 10 * MS for t in stream(20, t0=times[-1])]
+    q0 = w * ((times[-1] + 10 * MS - T0) / S)  # the wheels turned 10 ms' worth, not 3 h
+    results = feed(f, TWIST, after, q0=q0, t_ref=after[0])
+    assert results[0] == FeedbackPath.CLOCK_JUMP and all(r is None for r in results[1:])
+    assert f.clock_jumps == 1 and f.encoder_resets == 0 and f.feedback_gaps == 0
+    assert_pose(f, closed_form(*TWIST, 0.5 + 0.01 + 0.2), 71)
+
+
+def test_all_encoders_restarting_in_a_gap_is_not_a_clock_jump():
+    """A respawned sim after a pause: the encoders from zero fit no short forward interval."""
+    w = KIN.inverse(*TWIST)
+    f = make()
+    feed(f, TWIST, stream(50), q0=np.full(4, 3.0))
+    t = T0 + 500 * MS + 2 * S
+    assert f.update(sample(t, 0.01 * w, w), NOW) == FeedbackPath.ENCODER_RESET
+    assert f.clock_jumps == 0 and f.encoder_resets == 4
+
+
+# Open loop -------------------------------------------------------------------------------
+
+def test_open_loop_integrates_the_commanded_twist():
+    """Open loop: each command moves the pose by the twist held since the one before."""
+    f = make()
+    twist = (0.3, 0.1, 0.5)
+    f.update_open_loop((0.0, 0.0, 0.0), T0)
+    for k in range(11):
+        f.update_open_loop(twist, T0 + k * 20 * MS)
+    x, y, yaw = closed_form(*twist, 10 * 20 * MS * 1e-9)
+    assert (f.pose.x, f.pose.y, f.pose.yaw) == pytest.approx((x, y, yaw), abs=16 * EPS * 10)
+    assert (f.pose.vx, f.pose.vy, f.pose.wz) == twist
+    f.update_open_loop(twist, T0)  # the clock went back: nothing integrated
+    assert (f.pose.x, f.pose.y) == pytest.approx((x, y), abs=16 * EPS * 10)

@@ -1,0 +1,117 @@
+"""
+The watchdog on the ROS clock (mecanum_base.clock_watch), with both clocks passed in.
+
+The driver calls it every WATCH_PERIOD_NS of steady time; these tests do the same with
+invented clocks, so each case (no /clock at all, a /clock that stops, one that runs fast,
+slow or jumps) is deterministic.
+"""
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from mecanum_base.clock_watch import ClockWatch, STALL_NS, WATCH_PERIOD_NS
+
+MS = 1_000_000
+TIMEOUT = 500 * MS  # cmd_vel_timeout
+STEP = WATCH_PERIOD_NS
+
+
+def run(watch, ros_of, steady_from, steady_to, command_at=()):
+    """Call the watch every STEP of steady time; returns {steady_ns: (change, expired)}."""
+    out = {}
+    t = steady_from
+    while t <= steady_to:
+        if t in command_at:
+            watch.command(t)
+        change = watch.update(ros_of(t), t)
+        out[t] = (change, watch.expired(t))
+        t += STEP
+    return out
+
+
+def first(out, what):
+    """First steady time at which what(change, expired) holds, or None."""
+    return next((t for t in sorted(out) if what(*out[t])), None)
+
+
+def test_no_clock_at_all_stops_the_command_after_the_timeout():
+    """use_sim_time and no /clock: ROS time 0 all along; one command, its zero on time."""
+    w = ClockWatch(TIMEOUT)
+    t_cmd = 10 * STEP
+    out = run(w, lambda t: 0, 0, 3000 * MS, command_at={t_cmd})
+    stopped = first(out, lambda c, e: c == ClockWatch.STOPPED)
+    assert stopped == TIMEOUT and w.stops == 1
+    # expired a timeout of steady time after the command, at the first watch call
+    expired = first(out, lambda c, e: e)
+    assert t_cmd + TIMEOUT <= expired < t_cmd + TIMEOUT + STEP
+    assert 2 * WATCH_PERIOD_NS < 100 * MS  # so the zero is within cmd_vel_timeout + 0.1 s
+
+
+def test_a_clock_that_stops_is_found_stopped_a_timeout_later():
+    w = ClockWatch(TIMEOUT)
+    stop_at = 1000 * MS
+
+    def ros(t):
+        return 5_000 * MS + min(t, stop_at)  # runs at real time, then stands still
+
+    out = run(w, ros, 0, 3000 * MS, command_at={900 * MS})
+    stopped = first(out, lambda c, e: c == ClockWatch.STOPPED)
+    assert stop_at + TIMEOUT <= stopped < stop_at + TIMEOUT + STEP
+    expired = first(out, lambda c, e: e)
+    assert expired == stopped  # the command (at 0.9 s) is older than the timeout by then
+    assert not any(e for t, (c, e) in out.items() if t < stop_at + TIMEOUT)
+
+
+def test_it_recovers_when_the_clock_moves_again():
+    w = ClockWatch(TIMEOUT)
+
+    def ros(t):
+        return t if t < 1000 * MS or t >= 2500 * MS else 1000 * MS
+
+    out = run(w, ros, 0, 4000 * MS)
+    changes = [(t, c) for t, (c, _) in sorted(out.items()) if c]
+    assert changes == [(1500 * MS, ClockWatch.STOPPED), (2500 * MS, ClockWatch.MOVING)]
+    assert not w.stopped and not w.expired(4000 * MS) and w.stops == 1
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.floats(0.01, 1000.0), st.integers(0, 10 ** 12))
+def test_a_moving_clock_is_never_stopped_whatever_its_pace(factor, start):
+    """Faster than real time (or slower, down to 1 %): a clock that moves is not stopped."""
+    w = ClockWatch(TIMEOUT)
+    out = run(w, lambda t: start + int(t * factor), 0, 5000 * MS, command_at={0})
+    assert not any(c or e for c, e in out.values())
+
+
+def test_a_clock_that_jumps_has_moved():
+    """Back (a restarted simulation) or forward (3 h): moved, not stopped."""
+    w = ClockWatch(TIMEOUT)
+    w.update(100 * MS, 0)
+    assert w.update(50 * MS, 400 * MS) is None and not w.stopped  # back
+    assert w.update(50 * MS + 3 * 3600 * 10 ** 9, 800 * MS) is None  # forward
+    assert w.still_for_ns(1200 * MS) == 400 * MS
+
+
+def test_a_command_under_a_stopped_clock_holds_a_timeout_of_wall_time():
+    """The clock stopped long ago: a new command moves the wheels for cmd_vel_timeout."""
+    w = ClockWatch(TIMEOUT)
+    run(w, lambda t: 0, 0, 2000 * MS)
+    assert w.stopped and w.expired(2000 * MS)
+    w.command(2000 * MS)
+    assert not w.expired(2000 * MS + TIMEOUT - 1)
+    assert w.expired(2000 * MS + TIMEOUT)
+
+
+def test_without_a_command_timeout_nothing_expires():
+    """cmd_vel_timeout 0 (off): the clock is still watched (for the status), after STALL_NS."""
+    w = ClockWatch(0)
+    out = run(w, lambda t: 0, 0, 3000 * MS, command_at={0})
+    assert first(out, lambda c, e: c == ClockWatch.STOPPED) == STALL_NS
+    assert not any(e for _, e in out.values())
+
+
+def test_configure_keeps_the_state():
+    w = ClockWatch(TIMEOUT)
+    run(w, lambda t: 0, 0, 1000 * MS)
+    assert w.stopped
+    w.configure(2 * TIMEOUT)
+    assert w.stopped and w.timeout_ns == 2 * TIMEOUT and w.stops == 1
