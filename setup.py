@@ -61,7 +61,8 @@ setup(
         ('share/' + package_name + '/config', ['config/mecanum_base.yaml']),
         ('share/' + package_name + '/launch', sorted(glob.glob('launch/*.launch.xml'))),
     ],
-    install_requires=['setuptools', 'numpy'],
+    # mcap, mcap-ros2-support: --record and mecanum_calibrate --bag (mecanum_base/bag.py)
+    install_requires=['setuptools', 'numpy', 'mcap', 'mcap-ros2-support'],
     extras_require={'plot': ['matplotlib']},
     zip_safe=True,
     maintainer='mecanum_base maintainers',

@@ -18,6 +18,8 @@
        description="simulated seconds per wall second with use_sim_time; 0: as fast as it can"/>
   <arg name="params_file" default="$(find-pkg-share mecanum_base)/config/mecanum_base.yaml"
        description="parameter file of both nodes"/>
+  <arg name="calibration_file" default=""
+       description="the driver's calibration (the file mecanum_calibrate writes), loaded after params_file; empty: none"/>
   <arg name="tf_frame_prefix" default="$(var namespace)"
        description="frame namespace of odom and base_link: robot1 gives robot1/odom"/>
 
@@ -34,6 +36,9 @@
   <node pkg="mecanum_base" exec="mecanum_driver" name="mecanum_driver"
         namespace="$(var namespace)" output="screen">
     <param from="$(var params_file)"/>
+    <!-- The calibration after the main file, so its values win; without one, the main file
+         again (the same values): launch has no condition on a <param>. -->
+    <param from="$(if $(equals '$(var calibration_file)' '') $(var params_file) $(var calibration_file))"/>
     <param name="use_sim_time" value="$(var use_sim_time)"/>
     <param name="tf_frame_prefix" value="$(var tf_frame_prefix)/"/>
   </node>

@@ -8,12 +8,13 @@ the `offered_qos_profiles` rosbag2 reads, and the messages as rclpy serializes t
 with its encapsulation header). `ros2 bag info FILE.mcap`, Foxglove and `read` open it.
 
 Writing needs the message's .msg files (share/<pkg>/msg/, installed with every ROS message
-package) and, for ROS messages, rclpy; reading needs only the PyPI `mcap` and
-`mcap-ros2-support` packages, no ROS.
+package, found through the ament index) and, for ROS messages, rclpy; reading needs only the
+PyPI `mcap` and `mcap-ros2-support` packages (the package's requirements), no ROS.
 """
 
 import os
-import sys
+
+from .stamps import NS_PER_S
 
 _PRIMITIVES = frozenset((
     'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
@@ -27,18 +28,17 @@ _QOS = ('- history: 1\n  depth: 10\n  reliability: 1\n  durability: 2\n'
 
 
 def type_name(msg_class):
-    """ROS type name of a generated message class: 'geometry_msgs/msg/Twist'."""
+    """Return the ROS name of a message class as the graph shows it: 'geometry_msgs/msg/Twist'."""
     return '%s/msg/%s' % (msg_class.__module__.split('.')[0], msg_class.__name__)
 
 
 def _msg_file(name):
+    from ament_index_python.packages import get_package_share_directory
     pkg, _, msg = name.split('/')
-    prefixes = os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) + [sys.prefix]
-    for prefix in filter(None, prefixes):
-        path = os.path.join(prefix, 'share', pkg, 'msg', msg + '.msg')
-        if os.path.exists(path):
-            return path
-    raise LookupError('no %s.msg under share/%s/msg/ of %s' % (msg, pkg, prefixes))
+    path = os.path.join(get_package_share_directory(pkg), 'msg', msg + '.msg')
+    if not os.path.exists(path):
+        raise LookupError('no %s.msg in %s' % (msg, os.path.dirname(path)))
+    return path
 
 
 def _field_types(text, pkg):
@@ -76,22 +76,50 @@ def message_definition(name):
     return '\n'.join(parts) + '\n'
 
 
-class BagWriter:
-    """One MCAP file being written: topics registered on first use."""
+MCAP_PACKAGES = 'mcap and mcap-ros2-support'
 
-    def __init__(self, path):
+
+def missing_mcap():
+    """Say what is missing to write and read recordings ('' when nothing): one line."""
+    try:
+        import mcap.writer  # noqa: F401
+        import mcap_ros2.decoder  # noqa: F401
+    except ImportError as e:
+        return ('recording needs the Python packages %s (pip install mcap mcap-ros2-support): '
+                '%s' % (MCAP_PACKAGES, e))
+    return ''
+
+
+class BagWriter:
+    """
+    One MCAP file being written: topics registered on first use.
+
+    A message's log time is also its publish time (the time it was published, on the run's
+    clock). Written in log-time order (Recorder does), the file passes
+    `mcap doctor --strict-message-order` and `ros2 bag play` plays it as it happened.
+    Closing writes rosbag2's own metadata record (`rosbag2`, `serialized_metadata`: the
+    bag's metadata.yaml, as rosbag2_storage_mcap writes it).
+    """
+
+    def __init__(self, path, custom_data=None):
+        missing = missing_mcap()
+        if missing:
+            raise RuntimeError(missing)
         from mcap.writer import Writer
         self.path = path
         self._file = open(path, 'wb')
         self._writer = Writer(self._file)
         self._writer.start(profile='ros2', library='mecanum_base')
-        self._channels = {}
+        self._channels = {}     # topic -> channel id
         self._schemas = {}
+        self._topics = {}       # topic -> [type, message count]
         self._sequence = 0
         self.count = 0
+        self.first_ns = self.last_ns = None
+        self.custom_data = dict(custom_data or {})  # into the rosbag2 metadata: str -> str
 
     def write(self, topic, msg_type, data, t_ns):
-        """Add one serialized (CDR) message of type msg_type on topic, logged at t_ns."""
+        """Add one serialized (CDR) message of type msg_type on topic, published at t_ns."""
         channel = self._channels.get(topic)
         if channel is None:
             schema = self._schemas.get(msg_type)
@@ -102,48 +130,119 @@ class BagWriter:
             channel = self._channels[topic] = self._writer.register_channel(
                 topic=topic, message_encoding='cdr', schema_id=schema,
                 metadata={'offered_qos_profiles': _QOS})
+            self._topics[topic] = [msg_type, 0]
+        t_ns = int(t_ns)
+        self.first_ns = t_ns if self.first_ns is None else min(self.first_ns, t_ns)
+        self.last_ns = t_ns if self.last_ns is None else max(self.last_ns, t_ns)
         self._sequence += 1
-        self._writer.add_message(channel_id=channel, log_time=int(t_ns), data=bytes(data),
-                                 publish_time=int(t_ns), sequence=self._sequence)
+        self._writer.add_message(channel_id=channel, log_time=t_ns, data=bytes(data),
+                                 publish_time=t_ns, sequence=self._sequence)
+        self._topics[topic][1] += 1
         self.count += 1
 
     def write_ros(self, topic, msg, t_ns):
-        """Add one rclpy message on topic, logged at t_ns."""
+        """Add one rclpy message on topic, published at t_ns."""
         from rclpy.serialization import serialize_message
         self.write(topic, type_name(type(msg)), serialize_message(msg), t_ns)
 
+    def metadata(self):
+        """Return rosbag2's metadata of the file as written so far (metadata.yaml's content)."""
+        import yaml
+        qos = yaml.safe_load(_QOS)
+        start = self.first_ns or 0
+        duration = (self.last_ns - start) if self.last_ns is not None else 0
+        name = os.path.basename(self.path)
+        return {'rosbag2_bagfile_information': {
+            'version': 9, 'storage_identifier': 'mcap',
+            'duration': {'nanoseconds': duration},
+            'starting_time': {'nanoseconds_since_epoch': start},
+            'message_count': self.count,
+            'topics_with_message_count': [
+                {'topic_metadata': {'name': topic, 'type': msg_type,
+                                    'serialization_format': 'cdr',
+                                    'offered_qos_profiles': qos,
+                                    'type_description_hash': ''},
+                 'message_count': n}
+                for topic, (msg_type, n) in self._topics.items()],
+            'compression_format': '', 'compression_mode': '',
+            'relative_file_paths': [name],
+            'files': [{'path': name, 'starting_time': {'nanoseconds_since_epoch': start},
+                       'duration': {'nanoseconds': duration}, 'message_count': self.count}],
+            'custom_data': self.custom_data, 'ros_distro': 'jazzy'}}
+
     def close(self):
-        """Write the summary and close the file (a second call does nothing)."""
+        """Write the metadata and the summary, close the file (a second call does nothing)."""
         if self._file is not None:
+            import yaml
+            serialized = yaml.safe_dump(self.metadata()['rosbag2_bagfile_information'],
+                                        sort_keys=False)
+            self._writer.add_metadata('rosbag2', {'serialized_metadata': serialized})
             self._writer.finish()
             self._file.close()
             self._file = None
 
 
 class Recorder:
-    """Record topics of a running graph into one MCAP file, from nodes' raw subscriptions."""
+    """
+    Record topics of a running graph into one MCAP file, from nodes' raw subscriptions.
+
+    Each attach() is a run on a clock of its own (a sim's, which starts near 0): its messages
+    are logged at the time they came on that clock, laid after the runs before it (its
+    clock's zero at the end of the previous run, rounded up to the next second). The offset
+    of each run is in the bag's rosbag2 metadata (custom_data, `mecanum_base.run_offset_ns.
+    <node namespace>`). A message that comes before the run's clock has started (sim time,
+    no /clock yet) has no time on it and is not recorded: counted in `skipped`. The times
+    written never go back (a message handled late is logged at the last time written), so
+    the file is in log-time order.
+    """
 
     def __init__(self, path):
         self.writer = BagWriter(path)
+        self.skipped = 0
+        self._offset_ns = 0
+        self._last_ns = 0
 
     def attach(self, node, topics, depth=100):
         """
-        Record topics [(name, message class)] through node, logged at its clock's time.
+        Record topics [(name, message class)] through node: a run on the node's clock.
 
-        The names resolve in the node's namespace; several nodes may record into one file.
+        The names resolve in the node's namespace.
         """
         from rclpy.qos import QoSProfile
+        w = self.writer
+        if w.last_ns is not None:  # after the runs before, on a whole second
+            self._offset_ns = -(-(w.last_ns + 1) // NS_PER_S) * NS_PER_S
+        w.custom_data['mecanum_base.run_offset_ns.%s' % (node.get_namespace() or '/')] = \
+            str(self._offset_ns)
         for topic, msg_class in topics:
             node.create_subscription(
                 msg_class, topic,
-                self._callback(node, node.resolve_topic_name(topic), type_name(msg_class)),
+                self._callback(node, node.resolve_topic_name(topic), type_name(msg_class),
+                               self._offset_ns),
                 QoSProfile(depth=depth), raw=True)
 
-    def _callback(self, node, topic, msg_type):
+    def _callback(self, node, topic, msg_type, offset_ns):
+        clock = node.get_clock()
+
         def on_message(data):
-            if self.writer is not None:
-                self.writer.write(topic, msg_type, data, node.get_clock().now().nanoseconds)
+            if self.writer is None:
+                return
+            now = clock.now().nanoseconds
+            if now == 0:
+                self.skipped += 1
+                return
+            self.write(topic, msg_type, data, now + offset_ns)
         return on_message
+
+    def write(self, topic, msg_type, data, t_ns):
+        """Add one serialized message at t_ns, or at the last time written if that is later."""
+        self._last_ns = max(self._last_ns, int(t_ns))
+        self.writer.write(topic, msg_type, data, self._last_ns)
+
+    def write_ros(self, topic, msg, t_ns):
+        """Add one rclpy message at t_ns (as write)."""
+        from rclpy.serialization import serialize_message
+        self.write(topic, type_name(type(msg)), serialize_message(msg), t_ns)
 
     def close(self):
         """Close the file and return its BagWriter; what comes later is not recorded."""

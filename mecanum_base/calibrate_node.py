@@ -428,6 +428,11 @@ def main(args=None):
     """Console script: returns the exit code (0 done or interrupted, 1 refused)."""
     opts, ros_args = parse(list(sys.argv[1:] if args is None else args))
     try:
+        if opts.record or opts.bag:
+            from .bag import missing_mcap
+            if missing_mcap():
+                raise CalibrationError('--%s: %s' % ('record' if opts.record else 'bag',
+                                                     missing_mcap()))
         geometry = load_geometry(opts.params_file)
         if opts.bag:
             return offline(opts, geometry)

@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from .feedback import joint_indices
+from .joints import joint_indices
 from .kinematics import MecanumKinematics
 from .odometry import Odometry, wrap_angle
 from .params import SCALE_RANGE

@@ -22,6 +22,7 @@ import signal
 import subprocess
 import sys
 
+from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 import rclpy
@@ -34,7 +35,7 @@ from sensor_msgs.msg import JointState
 
 from . import bag
 from .kinematics import MecanumKinematics
-from .odometry import yaw_of_quaternion
+from .odometry import wrap_angle, yaw_of_quaternion
 from .params import BY_NAME, DYNAMICS_MODELS
 from .ros_runtime import spin
 
@@ -76,14 +77,14 @@ def _pose(msg):
     return p.x, p.y, yaw_of_quaternion(q.x, q.y, q.z, q.w)
 
 
-def _config_file():
-    """Find the installed config/mecanum_base.yaml (ament index, else this prefix), or None."""
-    prefixes = os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) + [sys.prefix]
-    for prefix in filter(None, prefixes):
-        path = os.path.join(prefix, 'share', 'mecanum_base', 'config', 'mecanum_base.yaml')
-        if os.path.exists(path):
-            return path
-    return None
+def config_file():
+    """Find the installed config/mecanum_base.yaml through the ament index, or None."""
+    try:
+        share = get_package_share_directory('mecanum_base')
+    except PackageNotFoundError:  # not on AMENT_PREFIX_PATH: the schema's defaults then
+        return None
+    path = os.path.join(share, 'config', 'mecanum_base.yaml')
+    return path if os.path.exists(path) else None
 
 
 class Demo(Node):
@@ -175,7 +176,7 @@ class Demo(Node):
     def error(self):
         """Position (m) and heading (rad) difference, odometry minus truth."""
         (x, y, a), (tx, ty, ta) = self.odom, self.truth
-        return math.hypot(x - tx, y - ty), math.remainder(a - ta, 2.0 * math.pi)
+        return math.hypot(x - tx, y - ty), wrap_angle(a - ta)
 
     def _report(self):
         if self.start is None or self.odom is None or self.truth is None:
@@ -253,7 +254,7 @@ def plot(runs, path):
 def _start(module, namespace, params):
     args = [sys.executable, '-m', 'mecanum_base.' + module, '--ros-args',
             '-r', '__ns:=' + namespace, '--log-level', 'warn']
-    config = _config_file()
+    config = config_file()
     if config:
         args += ['--params-file', config]
     for name, value in params.items():
@@ -328,6 +329,9 @@ def main(args=None):
     ap.add_argument('--record', metavar='FILE.mcap',
                     help='record every topic of the runs as a rosbag2 MCAP (mecanum_base.bag)')
     opts, ros_args = ap.parse_known_args(args)
+    if opts.record and bag.missing_mcap():
+        print('mecanum_demo: error: --record: %s' % bag.missing_mcap(), file=sys.stderr)
+        return 1
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     runs = RUNS
     if opts.dynamics or opts.friction is not None:
@@ -346,7 +350,8 @@ def main(args=None):
                 break  # Ctrl-C or SIGTERM (spin() completes the future with it): no more runs
     finally:
         if recorder is not None:
-            print('recorded %s (%d messages)' % (opts.record, recorder.close().count))
+            print('recorded %s (%d messages; %d that came before a run clock had started '
+                  'left out)' % (opts.record, recorder.close().count, recorder.skipped))
         if len(demos) > 1 or len(runs) > 1:
             table(demos)
         if opts.plot:
@@ -357,4 +362,4 @@ def main(args=None):
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

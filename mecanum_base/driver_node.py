@@ -22,6 +22,7 @@ from .params import DRIVER
 from .ros_common import BadInput, cmd_vel_rule, diagnostic_status, sole_publisher, started
 from .ros_params import declare_schema
 from .ros_runtime import main_for
+from .stamps import set_stamp, stamp_ns
 
 try:  # tf2_msgs is not on PyPI: publish /tf only where it is installed
     from tf2_msgs.msg import TFMessage
@@ -113,7 +114,7 @@ class MecanumDriver(Node):
 
     def _on_cmd_vel_stamped(self, msg):
         stamp = msg.header.stamp
-        self._take_command(msg.twist, stamp.sec * 1_000_000_000 + stamp.nanosec)
+        self._take_command(msg.twist, stamp_ns(stamp))
 
     def _take_command(self, twist, stamp_ns):
         now = self.get_clock().now()
@@ -199,7 +200,7 @@ class MecanumDriver(Node):
         now_ns = self.get_clock().now().nanoseconds
         stamp = msg.header.stamp
         s = self._sample
-        s.stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        s.stamp_ns = stamp_ns(stamp)
         s.name, s.position, s.velocity, s.effort = msg.name, msg.position, msg.velocity, \
             msg.effort
         f = self.feedback
@@ -212,7 +213,7 @@ class MecanumDriver(Node):
             self._log_fault(reason)
         t_ns = f.newest_ns
         stamp = self._stamp
-        stamp.sec, stamp.nanosec = divmod(t_ns, 1_000_000_000)
+        set_stamp(stamp, t_ns)
         self._publish_odometry(stamp)
 
     def _log_fault(self, reason):

@@ -17,6 +17,7 @@ arc (odometry.Odometry, SE(2) exponential).
 
 import math
 
+from .joints import joint_indices
 from .odometry import Odometry
 
 # Feedback of wheels turning this many times max_wheel_speed is not believed: absurd
@@ -28,19 +29,6 @@ PLAUSIBLE = 10.0
 # (alpha dt^2 / 4), and a few encoder counts at 1000 counts a revolution. Beyond it the
 # encoder restarted (an ESC reboot, a respawned simulation).
 RESET_SLACK = 0.1
-
-
-def joint_indices(names, joint_names):
-    """
-    Find our joints in a JointState's names: (indices in wheel order, None) or (None, why).
-
-    Other joints beside ours are ignored; a missing or repeated one is refused.
-    """
-    where = {n: i for i, n in enumerate(names)}
-    missing = [n for n in joint_names if n not in where]
-    if missing or len(where) != len(names):
-        return None, 'missing joints %s' % missing if missing else 'repeated joint names'
-    return tuple(where[n] for n in joint_names), None
 
 
 class Sample:

@@ -11,19 +11,21 @@ import math
 import os
 import signal
 import subprocess
-import sys
 import tempfile
 import threading
 import time
 
+from ament_index_python.packages import get_package_prefix, get_package_share_directory
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
-PREFIX = sys.prefix
+# Where `ros2 run` and `ros2 launch` find them: the ament index (AMENT_PREFIX_PATH), so a pip
+# install and a colcon workspace alike.
+PREFIX = get_package_prefix('mecanum_base')
 LIB_DIR = os.path.join(PREFIX, 'lib', 'mecanum_base')
-SHARE_DIR = os.path.join(PREFIX, 'share', 'mecanum_base')
+SHARE_DIR = get_package_share_directory('mecanum_base')
 CONFIG = os.path.join(SHARE_DIR, 'config', 'mecanum_base.yaml')
 
 

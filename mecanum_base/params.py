@@ -11,6 +11,7 @@ desaturation, limits and odometry stay finite (test_params' property test). Each
 written once, as `bounds`: the check and the ROS descriptor's range both come from it.
 """
 
+from array import array
 from dataclasses import dataclass, field
 import math
 from typing import Callable, Optional, Tuple
@@ -23,16 +24,6 @@ DYNAMICS_MODELS = ('paper', 'rigid_body', 'roller_contact')
 
 def _finite(v):
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def positive(v):
-    """Reason v is refused, or None; with bounds, a lower bound > 0 says it better."""
-    return None if _finite(v) and v > 0 else 'must be a finite number > 0'
-
-
-def non_negative(v):
-    """Reason v is refused, or None."""
-    return None if _finite(v) and v >= 0 else 'must be a finite number >= 0'
 
 
 def any_value(v):
@@ -82,8 +73,9 @@ def center_of_mass_point(v):
 def four_radius_scales(v):
     """Reason v is refused, or None."""
     values = list(v)
-    if len(values) != 4 or not all(_finite(x) and 0.5 <= x <= 2.0 for x in values):
-        return 'must be 4 finite factors in [0.5, 2] (wheel order)'
+    lo, hi = SCALE_RANGE
+    if len(values) != 4 or not all(_finite(x) and lo <= x <= hi for x in values):
+        return 'must be 4 finite factors in [%g, %g] (wheel order)' % SCALE_RANGE
     return None
 
 
@@ -111,7 +103,8 @@ def _type_reason(default, value):
     if isinstance(default, str):
         return None if isinstance(value, str) else 'must be a string'
     if isinstance(default, list):
-        if not isinstance(value, (list, tuple)):
+        # rclpy hands array parameters set at run time over as array.array ('d', 'q')
+        if not isinstance(value, (list, tuple, array)):
             return 'must be a list'
         if default and any(_type_reason(default[0], v) for v in value):
             return 'must be a list of ' + _TYPE_NAMES[type(default[0])]
@@ -125,6 +118,8 @@ def range_text(bounds):
 
 def refusal(name, value, reason):
     """Word a refusal: one wording for all, at start-up and at run time."""
+    if isinstance(value, array):
+        value = value.tolist()  # as the user wrote it, not as rclpy holds it
     return 'parameter %s: %r refused, %s' % (name, value, reason)
 
 

@@ -13,6 +13,9 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.clock import Clock, ClockType
 
+from .bag import type_name
+from .ros_params import unknown_overrides
+from .stamps import stamp_ns
 from .topic_watch import Rule, TopicWatch
 
 
@@ -45,11 +48,6 @@ def diagnostic_status(name, level, message, values):
         level=level, name=name, message=message, hardware_id='mecanum_base',
         values=[KeyValue(key=k, value=('%.6g' % v) if isinstance(v, float) else str(v))
                 for k, v in values.items()])
-
-
-def type_name(msg_class):
-    """Return the ROS name of a message class as the graph shows it (pkg/msg/Name)."""
-    return '%s/msg/%s' % (msg_class.__module__.split('.')[0], msg_class.__name__)
 
 
 def sole_publisher(topic, who):
@@ -135,12 +133,20 @@ def start_up_line(node, mode):
 
 
 def started(node, mode, rules):
-    """Call at the end of a node's __init__: the start-up INFO line, then the TopicWatcher."""
+    """
+    Call at the end of a node's __init__: the start-up INFO line, then the TopicWatcher.
+
+    Before them, a warning for every parameter override the node does not know (a typo).
+    """
+    for name in unknown_overrides(node):
+        node.get_logger().warning(
+            'parameter %s: given, but %s has no such parameter (a typo?); ignored'
+            % (name, node.get_fully_qualified_name()))
     watcher = TopicWatcher(node, rules)
     node.get_logger().info(start_up_line(node, mode))
     return watcher
 
 
 def stamp_to_sec(stamp):
-    """builtin_interfaces/Time -> float seconds."""
-    return stamp.sec + stamp.nanosec * 1e-9
+    """builtin_interfaces/Time -> float seconds (for tests and reports; the nodes keep ns)."""
+    return stamp_ns(stamp) * 1e-9

@@ -3,7 +3,8 @@ rclpy glue for the one parameter schema (params.py): declaration, descriptors, r
 
 A node calls declare_schema(node, role, on_change) once in its __init__: every parameter of
 its role is declared with the schema's description and range, a refused value stops the node
-at start-up and is refused with the schema's reason at run time.
+at start-up and is refused with the schema's reason at run time. Once it has declared all
+(ros_common.started), unknown_overrides(node) names what it was given but does not know.
 """
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -39,6 +40,20 @@ def _as_declared_type(param):
             and param.type_ == Parameter.Type.INTEGER_ARRAY):
         return Parameter(param.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in param.value])
     return param
+
+
+def unknown_overrides(node):
+    """
+    List the parameter overrides (-p, --params-file) the node neither declared nor knows.
+
+    rclpy keeps an override of an undeclared parameter without a word (the nodes run with
+    allow_undeclared_parameters and automatically_declare_parameters_from_overrides off), so
+    a typo (wheel_raduis:=0.04) would leave the default in force. A name of the schema that
+    another node declares is no typo: one file (under /**) serves every node.
+    """
+    overrides = getattr(node, '_parameter_overrides', {})
+    return sorted(name for name in overrides
+                  if not node.has_parameter(name) and name not in BY_NAME)
 
 
 def declare_schema(node, role, on_change):

@@ -19,6 +19,7 @@ from .ros_common import BadInput, diagnostic_status, sole_publisher, started
 from .ros_params import declare_schema
 from .ros_runtime import main_for
 from .simulated_base import NAMES, SimulatedBase
+from .stamps import set_stamp
 
 _CHUNK = 0.02  # longest a tick computes before the executor gets to run [wall s]
 
@@ -51,7 +52,9 @@ class MecanumSim(Node):
             'its own /clock at real_time_factor %g' % self.p['real_time_factor']
             if self.own_time else 'the node clock'), [
             sole_publisher('wheel_states', 'mecanum_sim or wheel feedback node'),
-            sole_publisher('wheel_commands', 'mecanum_driver')])
+            sole_publisher('wheel_commands', 'mecanum_driver')]
+            + ([sole_publisher('/clock', 'simulation owning the time')] if self.own_time
+               else []))
 
     def _configure(self):
         p = self.p = {name: self.get_parameter(name).value for name in self.p}
@@ -122,7 +125,7 @@ class MecanumSim(Node):
             ns = round(self.sim.time * 1e9)
         else:
             ns = self._anchor_ns + round((self.sim.time - self._anchor_sim) * 1e9)
-        return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+        return set_stamp(TimeMsg(), ns)
 
     def _publish_feedback(self):
         sim, stamp = self.sim, self._stamp()

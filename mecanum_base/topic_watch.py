@@ -15,7 +15,7 @@ connects the two, and both sides stay silent).
 
 from dataclasses import dataclass
 
-NS_PER_S = 1_000_000_000
+from .stamps import NS_PER_S
 
 
 @dataclass(frozen=True)

@@ -135,4 +135,13 @@ def test_colcon_build_layout_and_run(tmp_path, test_node, namespace):
         [sys.executable, '-c', 'import mecanum_base; print(mecanum_base.__file__)'],
         env=env, cwd=tmp_path, stdout=subprocess.PIPE, check=True)
     assert where.stdout.decode().startswith(site[0])
+    # the harness and the demo find the installed files there too (the ament index)
+    found = subprocess.run(
+        [sys.executable, '-c', 'from mecanum_base import demo, harness\n'
+         'print(harness.LIB_DIR); print(harness.CONFIG); print(demo.config_file())'],
+        env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    assert found.returncode == 0, found.stdout.decode(errors='replace')
+    lib_dir, config, demo_config = found.stdout.decode().split()
+    assert lib_dir == str(prefix / 'lib' / PKG)
+    assert config == demo_config == str(prefix / 'share' / PKG / 'config' / 'mecanum_base.yaml')
     run_and_stop(test_node, path, env, namespace)

@@ -28,16 +28,15 @@ REPO = os.path.normpath(os.path.join(os.path.dirname(__file__), '..'))
 LAUNCH_DIR = os.path.join(SHARE_DIR, 'launch')
 FILES = {'sim.launch.xml': ('mecanum_sim', 'mecanum_driver'),
          'driver.launch.xml': ('mecanum_driver',)}
-ARGS = {'sim.launch.xml': {'namespace', 'use_sim_time', 'params_file', 'real_time_factor'},
-        'driver.launch.xml': {'namespace', 'use_sim_time', 'params_file'}}
+ARGS = {'sim.launch.xml': {'namespace', 'use_sim_time', 'params_file', 'real_time_factor',
+                           'calibration_file'},
+        'driver.launch.xml': {'namespace', 'use_sim_time', 'params_file', 'calibration_file'}}
 ROLE = {'mecanum_driver': params.DRIVER, 'mecanum_sim': params.SIM}
 # What the launch_ros XML front end reads of each tag (anything else is a typo launch
 # refuses, or worse ignores).
 ATTRIBUTES = {'arg': {'name', 'default', 'description'},
               'node': {'pkg', 'exec', 'name', 'namespace', 'output'},
               'param': {'name', 'value', 'from'}}
-SUBSTITUTION = re.compile(r'\$\(([a-z-]+)((?:\s+[^\s()]+)*)\s*\)')
-# Argument sets to try: the defaults, and a robot in a namespace with other choices.
 CASES = [{}, {'namespace': 'robot1'},
          {'namespace': '/robot1', 'use_sim_time': 'false', 'real_time_factor': '2'}]
 
@@ -48,18 +47,57 @@ def load(name):
 
 
 def substitute(text, values):
-    """Perform the substitutions of one attribute: $(var x) and $(find-pkg-share pkg)."""
-    def one(m):
-        kind, args = m.group(1), m.group(2).split()
-        if kind == 'var':
-            (name,) = args
-            assert name in values, '$(var %s) has no <arg> declared before it' % name
-            return values[name]
-        assert kind == 'find-pkg-share' and args == ['mecanum_base'], m.group(0)
-        return SHARE_DIR
-    out = SUBSTITUTION.sub(one, text)
-    assert '$(' not in out, 'a substitution these tests do not know: %r' % text
+    """
+    Perform the substitutions of one attribute as launch's front end does.
+
+    Those these files use: $(var x), $(find-pkg-share pkg), $(equals a b) and
+    $(if condition then else), nested, with arguments quoted ('...') or not.
+    """
+    out, rest = _template(text, values, stop='')
+    assert rest == '', 'unparsed %r in %r' % (rest, text)
     return out
+
+
+def _template(text, values, stop):
+    """Read text up to a character of stop (outside substitutions); returns (value, rest)."""
+    out = ''
+    while text and text[0] not in stop:
+        if text.startswith('$('):
+            value, text = _substitution(text[2:], values)
+            out += value
+        elif text[0] == "'" and stop:
+            end = text.index("'", 1)
+            inner, rest = _template(text[1:end], values, stop='')
+            out, text = out + inner, text[end + 1:]
+        else:
+            out, text = out + text[0], text[1:]
+    return out, text
+
+
+def _substitution(text, values):
+    """Perform one $(...) whose '$(' was read; returns (value, the text after its ')')."""
+    kind = re.match(r'[a-z-]+', text).group(0)
+    text, args = text[len(kind):], []
+    while not text.startswith(')'):
+        assert text.startswith(' '), 'unterminated substitution'
+        arg, text = _template(text[1:], values, stop=' )')
+        args.append(arg)
+    text = text[1:]
+    if kind == 'var':
+        (name,) = args
+        assert name in values, '$(var %s) has no <arg> declared before it' % name
+        return values[name], text
+    if kind == 'find-pkg-share':
+        assert args == ['mecanum_base'], args
+        return SHARE_DIR, text
+    if kind == 'equals':
+        left, right = args
+        return str(left == right).lower(), text
+    if kind == 'if':
+        condition, then, otherwise = args
+        assert condition in ('true', 'false'), condition
+        return (then if condition == 'true' else otherwise), text
+    raise AssertionError('a substitution these tests do not know: $(%s ...)' % kind)
 
 
 def arguments(root, given):
@@ -203,6 +241,41 @@ def test_sim_time_the_sim_owns_the_clock_and_the_driver_follows(use_sim_time):
     assert driver_alone['mecanum_driver'][1]['use_sim_time'] is False  # a robot's default
 
 
+@pytest.mark.parametrize('name', sorted(FILES))
+def test_the_calibration_file_is_the_drivers_and_comes_after_the_params_file(name, tmp_path):
+    root = load(name)
+    calibration = str(tmp_path / 'calibration.yaml')
+    for given, driver_files in (({}, [CONFIG, CONFIG]),  # none: the main file, again
+                                ({'calibration_file': calibration}, [CONFIG, calibration])):
+        values = arguments(root, given)
+        assert arguments(root, {})['calibration_file'] == ''
+        found = nodes(root, values)
+        assert found['mecanum_driver'][2] == driver_files
+        if 'mecanum_sim' in found:
+            assert found['mecanum_sim'][2] == [CONFIG]  # the sim has no calibration
+
+
+def test_the_driver_takes_the_calibration_file_values(launch, test_node, namespace, tmp_path):
+    """The driver started as driver.launch.xml starts it with a calibration: its values win."""
+    calibration = tmp_path / 'calibration.yaml'
+    calibration.write_text('/**:\n  ros__parameters:\n'
+                           '    wheel_radius_scale: [1.01, 0.99, 1.0, 1.02]\n'
+                           '    lateral_scale: 0.9\n')
+    root = load('driver.launch.xml')
+    values = arguments(root, {'namespace': namespace, 'calibration_file': str(calibration)})
+    node, values_here, files = nodes(root, values)['mecanum_driver']
+    args = []
+    for f in files:
+        args += ['--params-file', f]
+    driver = launch('mecanum_driver', namespace=namespace, params=values_here, config=False,
+                    extra_args=args)
+    got = test_node.get_parameters(namespace + '/mecanum_driver', [
+        'wheel_radius_scale', 'lateral_scale', 'wheel_radius'], timeout=20.0)
+    assert got is not None, driver.output()
+    assert list(got['wheel_radius_scale']) == [1.01, 0.99, 1.0, 1.02]
+    assert got['lateral_scale'] == 0.9 and got['wheel_radius'] == 0.05
+
+
 def test_the_docs_name_every_argument_and_say_launch_needs_ros():
     with open(os.path.join(REPO, 'docs', 'launch.md')) as f:
         docs = f.read()
@@ -228,7 +301,7 @@ def test_sim_launch_brings_up_a_base_under_the_namespace(launch, test_node, name
     values = arguments(root, {'namespace': namespace})
     started = {}
     for exe, (node, values_here, files) in nodes(root, values).items():
-        assert [os.path.realpath(f) for f in files] == [os.path.realpath(CONFIG)]
+        assert {os.path.realpath(f) for f in files} == {os.path.realpath(CONFIG)}
         started[exe] = launch(exe, namespace=substitute(node.get('namespace'), values),
                               params=values_here)
     frames = (namespace.lstrip('/') + '/odom', namespace.lstrip('/') + '/base_link')

@@ -1,0 +1,197 @@
+"""
+What the real ROS clients do to the nodes, done here as they do it.
+
+`ros2 param set` sends a double array as a DOUBLE_ARRAY ParameterValue (rclpy then hands it
+to the node as array.array); a parameter override the node does not know is a typo, said at
+start-up; two simulations owning the time on one ROS domain both publish /clock, and the
+sims say so; `--record` without the mcap packages is one line, not a traceback; a recorded
+run is in log-time order and carries rosbag2's metadata record.
+"""
+
+import os
+import subprocess
+import sys
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from mecanum_base import bag
+from mecanum_base.harness import diagnostics, LIB_DIR, ros_env, wait_until
+import pytest
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rosgraph_msgs.msg import Clock
+import yaml
+
+DISCOVERY = 15.0  # Fast DDS may take ~3 s to discover a new process; the watcher looks at 1 Hz
+
+
+def set_double_array(test_node, node_name, name, values):
+    """Set a double-array parameter as ros2cli does; returns the SetParametersResult."""
+    value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                           double_array_value=[float(v) for v in values])
+    request = SetParameters.Request(parameters=[Parameter(name=name, value=value)])
+    response = test_node.call(SetParameters, node_name + '/set_parameters', request)
+    assert response is not None, 'no answer from %s/set_parameters' % node_name
+    (result,) = response.results
+    return result
+
+
+@pytest.mark.parametrize('executable, name, good, bad', [
+    ('mecanum_driver', 'wheel_radius_scale', [0.8, 0.8, 0.8, 0.8], [0.1, 1.0, 1.0, 1.0]),
+    ('mecanum_driver', 'pose_covariance_diagonal', [0.01] * 6, [0.01] * 5),
+    ('mecanum_sim', 'actual_wheel_radius_scale', [1.03, 1.0, 1.0, 1.0], [1.0, 1.0, 1.0]),
+    ('mecanum_sim', 'center_of_mass', [0.01, 0.0, 0.12], [0.0, 0.0, -1.0]),
+])
+def test_double_arrays_are_settable_at_run_time(
+        launch, test_node, namespace, executable, name, good, bad):
+    proc = launch(executable, namespace=namespace)
+    node_name = namespace + '/' + executable
+    result = set_double_array(test_node, node_name, name, good)
+    assert result.successful, (result.reason, proc.output())
+    got = test_node.get_parameters(node_name, [name])[name]
+    assert list(got) == good
+    result = set_double_array(test_node, node_name, name, bad)
+    assert not result.successful
+    # the one wording, with the value as the user wrote it (not rclpy's array('d', ...))
+    assert result.reason.startswith('parameter %s: %r refused, must' % (name, bad)), \
+        result.reason
+    assert list(test_node.get_parameters(node_name, [name])[name]) == good
+    assert proc.alive(), proc.output()
+
+
+@pytest.mark.parametrize('executable', ['mecanum_driver', 'mecanum_sim'])
+def test_an_unknown_parameter_is_warned_about_at_start_up(launch, test_node, namespace,
+                                                          executable):
+    proc = launch(executable, namespace=namespace,
+                  params={'wheel_raduis': 0.04, 'mass': 12.0, 'half_track_width': 0.21})
+    node_name = namespace + '/' + executable
+    assert wait_until(lambda: 'ready:' in proc.output(), 20.0), proc.output()
+    out = proc.output()
+    assert ('parameter wheel_raduis: given, but %s has no such parameter (a typo?); ignored'
+            % node_name) in out, out
+    # the schema's names are no typos (one file serves both nodes), the known ones are taken
+    assert 'parameter mass: given' not in out and 'half_track_width: given' not in out
+    assert out.count('has no such parameter') == 1, out
+    assert test_node.get_parameters(node_name, ['half_track_width']) == {
+        'half_track_width': 0.21}
+    assert proc.alive()
+
+
+def test_a_second_clock_is_reported_by_the_sim(launch, test_node, namespace):
+    diag = test_node.collect(DiagnosticArray, '/diagnostics', 1000)
+    sim = launch('mecanum_sim', namespace=namespace, params={'publish_clock': True})
+    name = namespace + '/mecanum_sim: topics'
+    assert diagnostics(diag, name, lambda v: v.get('/clock.publishers') == 1,
+                       DISCOVERY) is not None, sim.output()
+    other = test_node.publisher(Clock, '/clock')  # as a second simulation's /clock would be
+    status = diagnostics(diag, name, lambda v: v.get('/clock.publishers') == 2, DISCOVERY)
+    assert status is not None, sim.output()
+    assert status['_level'] == DiagnosticStatus.WARN
+    assert '/clock: 2 publishers, expected at most 1' in status['_message']
+    assert wait_until(lambda: '/clock: 2 publishers' in sim.output(), 5.0), sim.output()
+    test_node.node.destroy_publisher(other)
+    assert diagnostics(diag, name, lambda v: v.get('/clock.publishers') == 1 and
+                       v['_level'] == DiagnosticStatus.OK, DISCOVERY) is not None
+
+
+def test_a_sim_on_the_node_clock_does_not_watch_clock(launch, test_node, namespace):
+    diag = test_node.collect(DiagnosticArray, '/diagnostics', 1000)
+    launch('mecanum_sim', namespace=namespace)
+    status = diagnostics(diag, namespace + '/mecanum_sim: topics', timeout=DISCOVERY)
+    assert status is not None and '/clock.publishers' not in status
+
+
+@pytest.mark.parametrize('executable', ['mecanum_demo', 'mecanum_calibrate'])
+def test_record_without_mcap_is_refused_in_one_line(tmp_path, executable):
+    hide = tmp_path / 'hide'
+    for module in ('mcap', 'mcap_ros2'):  # as if not installed: importing them fails
+        (hide / module).mkdir(parents=True)
+        (hide / module / '__init__.py').write_text('raise ImportError("No module named %r")\n'
+                                                   % module)
+    env = ros_env()
+    env['PYTHONPATH'] = os.pathsep.join([str(hide), env.get('PYTHONPATH', '')])
+    out = tmp_path / 'x.mcap'
+    proc = subprocess.run([os.path.join(LIB_DIR, executable), '--record', str(out), '--yes'],
+                          env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                          stdin=subprocess.DEVNULL, timeout=60)
+    assert proc.returncode == 1, proc.stdout
+    assert 'Traceback' not in proc.stdout, proc.stdout
+    lines = proc.stdout.strip().splitlines()
+    assert len(lines) == 1 and 'mcap and mcap-ros2-support' in lines[0], proc.stdout
+    assert not out.exists()
+
+
+def test_the_mcap_packages_are_declared():
+    import mecanum_base
+    repo = os.path.join(os.path.dirname(__file__), '..')
+    with open(os.path.join(repo, 'setup.py')) as f:
+        setup = f.read()
+    assert "'mcap'" in setup and "'mcap-ros2-support'" in setup
+    with open(os.path.join(repo, 'package.xml')) as f:
+        package = f.read()
+    # the rosdep key (a pip one, which brings mcap with it)
+    assert '<exec_depend>mcap-ros2-support</exec_depend>' in package
+    assert mecanum_base  # the installed package is what the executables above ran
+
+
+def recorded(path):
+    """Read a recording as it is in the file: [(topic, log time, publish time)], metadata."""
+    from mcap.reader import make_reader
+    with open(path, 'rb') as f:
+        reader = make_reader(f)
+        messages = [(c.topic, m.log_time, m.publish_time)
+                    for _, c, m in reader.iter_messages(log_time_order=False)]
+    with open(path, 'rb') as f:
+        metadata = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    return messages, metadata
+
+
+def test_a_recording_is_in_log_time_order_with_rosbag2_metadata(tmp_path):
+    """Two runs of a short demo into one bag: laid end to end, each on its own clock."""
+    path = tmp_path / 'runs.mcap'
+    demo = subprocess.run(
+        [sys.executable, '-c', SHORT_DEMO, str(path)], env=ros_env(), stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT, text=True, stdin=subprocess.DEVNULL, timeout=120)
+    assert demo.returncode == 0, demo.stdout
+    messages, metadata = recorded(path)
+    assert messages, demo.stdout
+    times = [t for _, t, _ in messages]
+    assert times == sorted(times)  # what mcap doctor --strict-message-order checks
+    assert all(log == publish for _, log, publish in messages)
+    assert min(times) > 0  # nothing before a run's clock had started
+    info = yaml.safe_load(metadata['rosbag2']['serialized_metadata'])
+    assert info['version'] == 9 and info['storage_identifier'] == 'mcap'
+    assert info['message_count'] == len(messages)
+    assert info['starting_time']['nanoseconds_since_epoch'] == times[0]
+    assert info['duration']['nanoseconds'] == times[-1] - times[0]
+    counts = {t['topic_metadata']['name']: t['message_count']
+              for t in info['topics_with_message_count']}
+    assert sum(counts.values()) == len(messages)
+    assert set(counts) == {topic for topic, _, _ in messages}
+    offsets = {k: int(v) for k, v in info['custom_data'].items()}
+    assert sorted(offsets) == ['mecanum_base.run_offset_ns./mecanum_demo_rec/a',
+                               'mecanum_base.run_offset_ns./mecanum_demo_rec/b']
+    first, second = sorted(offsets.values())
+    assert first == 0
+    ends = max(t for topic, t, _ in messages if topic.startswith('/mecanum_demo_rec/a/'))
+    starts = min(t for topic, t, _ in messages if topic.startswith('/mecanum_demo_rec/b/'))
+    assert ends < second <= starts  # run b after run a, each on its own clock from there
+    assert bag.topics(str(path))  # and the package's reader reads it
+
+
+# Two short runs of the demo's recorder (a second of driving each), as mecanum_demo runs them.
+SHORT_DEMO = """
+import sys
+import rclpy
+from mecanum_base import bag, demo
+demo.PATH = (('forward', 1.0, (0.2, 0.0, 0.0)), ('stop', 0.5, (0.0, 0.0, 0.0)))
+
+class Opts:
+    namespace, speed, encoder_ticks = '/mecanum_demo_rec', 4.0, 0
+
+rclpy.init()
+recorder = bag.Recorder(sys.argv[1])
+for label in ('a run', 'b run'):
+    demo.run(label, {}, {}, Opts, recorder).destroy_node()
+recorder.close()
+rclpy.shutdown()
+"""
