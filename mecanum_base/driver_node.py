@@ -37,7 +37,8 @@ class MecanumDriver(Node):
 
     def __init__(self, **kwargs):
         super().__init__('mecanum_driver', **kwargs)  # kwargs: rclpy Node's (namespace=)
-        self.bad = BadInput(self.get_logger())
+        self.bad = BadInput(self.get_logger(), (CommandPath.NOT_FINITE, CommandPath.STALE,
+                                                *sorted(FeedbackPath.DROPPED), 'nan_output'))
         self.last_feedback_ns = None   # arrival of the last wheel_states, node clock [ns]
         self._wheel_msg = Float64MultiArray()
         self._sample = Sample()

@@ -20,12 +20,17 @@ from .topic_watch import Rule, TopicWatch
 
 
 class BadInput:
-    """Counts bad input by kind and logs a warning at most once per period and kind."""
+    """
+    Counts bad input by kind and logs a warning at most once per period and kind.
 
-    def __init__(self, logger, period=2.0):
+    kinds: those the node can see, counted from 0 (so /diagnostics shows them all from the
+    start); another kind is counted from its first.
+    """
+
+    def __init__(self, logger, kinds=(), period=2.0):
         self.logger = logger
         self.period = period
-        self.counts = Counter()
+        self.counts = Counter(dict.fromkeys(kinds, 0))
         self._last_log = {}
 
     def __call__(self, kind, message):

@@ -29,7 +29,7 @@ class MecanumSim(Node):
 
     def __init__(self):
         super().__init__('mecanum_sim')
-        self.bad = BadInput(self.get_logger())
+        self.bad = BadInput(self.get_logger(), ('command_length', 'nan_command'))
         self.sim = self.timer = None
         self.last_command = None       # sim time of the last good command
         self.watchdog_trips = 0

@@ -1,20 +1,32 @@
 """
-The repository stands alone: its documentation covers the interface and links only inside.
+The documents are the interface: held to the code, both ways.
 
 docs/interface.md has a row for every schema parameter, with the schema's default and range;
-README.md and docs/*.md link to nothing outside the repository, every relative link and
-picture resolves (anchors included), and no issue numbers are quoted; the LICENSE is the
-Apache-2.0 that package.xml names.
+a row for every executable (setup.py's console scripts); and, from the nodes themselves run
+as a user runs them, every topic they publish or take (with its type), every service, every
+key of their /diagnostics, every watched topic and every kind of bad input: none missing
+from the page, none on the page that the code does not have. The bad-input kinds come from
+the running node (each counted from 0) and from the code that counts them (the `.bad('kind'`
+calls, read from the source). The README names every module in its layout and every
+executable. README.md and docs/*.md link to nothing outside the repository, every relative
+link and picture resolves (anchors included), and no issue numbers are quoted; the LICENSE is
+the Apache-2.0 that package.xml names.
 """
 
+import ast
 import glob
 import os
 import re
+import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from mecanum_base import params
+from mecanum_base.harness import wait_until
+from mecanum_base.ros_common import _PARAMETER_SERVICES
 import pytest
 
 ROOT = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
+PACKAGE = os.path.join(ROOT, 'mecanum_base')
 INTERFACE = os.path.join(ROOT, 'docs', 'interface.md')
 DOCS = [os.path.join(ROOT, 'README.md')] + sorted(glob.glob(os.path.join(ROOT, 'docs', '*.md')))
 LINK = re.compile(r'!?\[[^\]]*\]\(([^)\s]+)(?:\s+"[^"]*")?\)')
@@ -104,3 +116,273 @@ def test_the_fault_table_names_tests_that_exist():
     for filename, test in named:
         source = read(os.path.join(ROOT, 'test', filename))
         assert re.search(r'^def %s\(' % test, source, re.M), (filename, test)
+
+
+# The interface page, read as tables -----------------------------------------------------
+
+def sections(text):
+    """Map each '## ' heading of a Markdown text to the text under it (its ### included)."""
+    out, name = {}, None
+    for line in text.splitlines():
+        if line.startswith('## '):
+            name = line[3:].strip()
+            out[name] = []
+        elif name is not None:
+            out[name].append(line)
+    return {k: '\n'.join(v) for k, v in out.items()}
+
+
+def tables(text):
+    """Return every table in text as a list of rows, each {header: cell}."""
+    found, header = [], None
+    for line in text.splitlines() + ['']:
+        if not line.startswith('|'):
+            header = None
+            continue
+        cells = [c.strip() for c in line.strip().strip('|').split('|')]
+        if header is None:
+            header, rows = cells, []
+            found.append(rows)
+        elif not all(set(c) <= set('-: ') for c in cells):
+            rows.append(dict(zip(header, cells)))
+    return found
+
+
+def section_rows(name):
+    """Return all table rows of one section of docs/interface.md."""
+    text = sections(read(INTERFACE)).get(name)
+    assert text is not None, 'docs/interface.md has no section %r' % name
+    return [row for table in tables(text) for row in table]
+
+
+def code(cell):
+    """Return the first `code` of a cell ('`odom`' -> 'odom')."""
+    m = re.search(r'`([^`]+)`', cell)
+    return m.group(1) if m else cell
+
+
+def node_words(cell, words):
+    """Return the nodes a cell names ('driver, sim, with `publish_clock`' -> {'driver', 'sim'})."""
+    return {w for w in re.split(r'[,\s()]+', cell) if w in words}
+
+
+# The code, read statically --------------------------------------------------------------
+
+def executables():
+    """Return setup.py's console scripts: {name: 'module:function'}."""
+    tree = ast.parse(read(os.path.join(ROOT, 'setup.py')))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Assign) and any(
+                getattr(t, 'id', None) == 'executables' for t in node.targets):
+            return ast.literal_eval(node.value)
+    raise AssertionError('setup.py has no executables = {...}')
+
+
+def module_source(entry):
+    """Return the source of an executable's module ('mecanum_base.driver_node:main')."""
+    module = entry.split(':')[0].split('.')[-1]
+    return read(os.path.join(PACKAGE, module + '.py'))
+
+
+def nodes():
+    """Return the nodes reporting on /diagnostics: {executable: its word in the docs}."""
+    return {name: name[len('mecanum_'):] for name, entry in executables().items()
+            if 'main_for(' in module_source(entry) and "'/diagnostics'" in module_source(entry)}
+
+
+def counted_kinds(source):
+    """Return the bad-input kinds a module counts by name: the literal first argument of .bad()."""
+    kinds = set()
+    for node in ast.walk(ast.parse(source)):
+        if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+                and node.func.attr == 'bad' and node.args
+                and isinstance(node.args[0], ast.Constant)
+                and isinstance(node.args[0].value, str)):
+            kinds.add(node.args[0].value)
+    return kinds
+
+
+def test_every_executable_is_documented_and_every_documented_one_exists():
+    documented = {code(r['name']) for r in section_rows('Executables')}
+    assert documented == set(executables()), (
+        'docs/interface.md Executables: missing %s, not an executable %s' % (
+            sorted(set(executables()) - documented), sorted(documented - set(executables()))))
+    readme = read(os.path.join(ROOT, 'README.md'))
+    for name in executables():
+        assert '`%s`' % name in readme, 'the README does not name %s' % name
+
+
+def test_the_readme_layout_names_every_module():
+    layout = sections(read(os.path.join(ROOT, 'README.md')))['Layout']
+    for path in sorted(glob.glob(os.path.join(PACKAGE, '*.py'))):
+        name = os.path.basename(path)
+        if name != '__init__.py':
+            assert re.search(r'`(mecanum_base/)?%s`' % re.escape(name), layout), \
+                'the README layout does not name %s' % name
+
+
+# The nodes, run ---------------------------------------------------------------------------
+
+def _graph(node, name, ns):
+    """Return (publishers, subscriptions, services) of a node: {relative name: [types]}."""
+    def relative(items):
+        out = {}
+        for topic, types in items:
+            if topic.startswith(ns + '/'):
+                topic = topic[len(ns) + 1:]
+            out[topic] = sorted(types)
+        return out
+    return (relative(node.get_publisher_names_and_types_by_node(name, ns)),
+            relative(node.get_subscriber_names_and_types_by_node(name, ns)),
+            relative(node.get_service_names_and_types_by_node(name, ns)))
+
+
+@pytest.fixture(scope='module')
+def running(rclpy_context):
+    """
+    Every node of the package run once with the defaults: its graph and /diagnostics keys.
+
+    A node that can own the time does (publish_clock), so that its /clock is seen too.
+    Returns {word: {'pub', 'sub', 'srv': {name: [types]}, 'keys': {status name: {keys}}}}.
+    """
+    from mecanum_base.harness import NodeProcess, TestNode
+    ns = '/docs_%d' % os.getpid()
+    test_node = TestNode('docs_check_%d' % os.getpid())
+    diag = test_node.collect(DiagnosticArray, '/diagnostics', 1000)
+    procs = {}
+    for name, word in nodes().items():
+        declared = {p.name for p in params.SCHEMA if word in p.nodes}
+        extra = {'publish_clock': True} if 'publish_clock' in declared else {}
+        procs[word] = (name, NodeProcess(name, namespace=ns, params=extra))
+    try:
+        statuses = {}
+
+        def seen():
+            for msg in diag.messages:
+                for st in msg.status:
+                    statuses.setdefault(st.name, {kv.key for kv in st.values})
+            return all('%s/%s' % (ns, n) in statuses and '%s/%s: topics' % (ns, n) in statuses
+                       for n, _ in procs.values())
+        assert wait_until(seen, 30.0), (sorted(statuses), [p.output() for _, p in
+                                                           procs.values()])
+        time.sleep(2.0)  # the graph's endpoints of the new processes, all discovered
+        out = {}
+        for word, (name, proc) in procs.items():
+            pub, sub, srv = _graph(test_node.node, name, ns)
+            out[word] = {'pub': pub, 'sub': sub, 'srv': srv, 'output': proc.output(),
+                         'keys': {'node': statuses['%s/%s' % (ns, name)],
+                                  'topics': statuses['%s/%s: topics' % (ns, name)]}}
+        yield out
+    finally:
+        for _, proc in procs.values():
+            proc.stop()
+        test_node.close()
+
+
+def _joint_names():
+    return params.BY_NAME['wheel_joint_names'].default
+
+
+def documented_keys(word):
+    """Return the /diagnostics keys docs/interface.md gives a node, as written (placeholders)."""
+    words = set(nodes().values())
+    return {code(r['key']) for r in section_rows('Diagnostics')
+            if word in node_words(r['node'], words)}
+
+
+def emitted_keys(keys):
+    """Write keys as the page does: `<joint>.x`, `bad_input.<kind>`, `<topic>.publishers`."""
+    out, kinds, watched = set(), set(), set()
+    for key in keys:
+        joint = next((j for j in _joint_names() if key.startswith(j + '.')), None)
+        if key.startswith('bad_input.'):
+            kinds.add(key[len('bad_input.'):])
+            key = 'bad_input.<kind>'
+        elif joint is not None:
+            key = '<joint>' + key[len(joint):]
+        elif key.endswith('.publishers') and not key.endswith('wrong_type_publishers'):
+            watched.add(key[:-len('.publishers')])
+            key = '<topic>.publishers'
+        out.add(key)
+    return out, kinds, watched
+
+
+def test_every_diagnostic_key_is_documented_and_every_documented_one_is_emitted(running):
+    for word, seen in running.items():
+        keys, _, _ = emitted_keys(seen['keys']['node'] | seen['keys']['topics'])
+        documented = documented_keys(word)
+        assert keys == documented, (
+            'docs/interface.md Diagnostics, %s: not documented %s, never emitted %s' % (
+                word, sorted(keys - documented), sorted(documented - keys)))
+
+
+def test_every_bad_input_kind_is_documented_and_every_documented_one_is_counted(running):
+    words = set(nodes().values())
+    for name, word in nodes().items():
+        seen = running[word]
+        _, kinds, _ = emitted_keys(seen['keys']['node'])
+        counted = counted_kinds(module_source(executables()[name]))
+        documented = {code(r['kind']) for r in section_rows('Bad input')
+                      if word in node_words(r['node'], words)}
+        assert kinds | counted <= documented, (
+            'docs/interface.md Bad input, %s: not documented %s' % (
+                word, sorted((kinds | counted) - documented)))
+        assert documented <= kinds | counted, (
+            'docs/interface.md Bad input, %s: never counted %s' % (
+                word, sorted(documented - kinds - counted)))
+
+
+def test_every_watched_topic_is_documented_and_every_documented_one_is_watched(running):
+    words = set(nodes().values())
+    for word, seen in running.items():
+        _, _, watched = emitted_keys(seen['keys']['topics'])
+        documented = {code(r['topic']) for r in section_rows('Other writers')
+                      if word in node_words(r['node'], words)}
+        assert watched == documented, (word, sorted(watched), sorted(documented))
+
+
+def _tf_installed():
+    try:
+        import tf2_msgs.msg  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+_ROS_OWN = ('/rosout', '/parameter_events')
+
+
+@pytest.mark.parametrize('direction, column', [('pub', 'publisher'), ('sub', 'subscriber')])
+def test_every_topic_is_documented_with_its_type_and_every_documented_one_exists(
+        running, direction, column):
+    words = set(nodes().values())
+    rows = section_rows('Topics')
+    for word, seen in running.items():
+        actual = {t: types for t, types in seen[direction].items() if t not in _ROS_OWN}
+        documented = {code(r['topic']): r for r in rows
+                      if word in node_words(r[column], words)}
+        missing = sorted(set(actual) - set(documented))
+        assert not missing, 'docs/interface.md Topics: %s %ss %s, not documented' % (
+            word, direction, missing)
+        for topic, types in actual.items():
+            for t in types:
+                assert '`%s`' % t in documented[topic]['type'], (word, topic, t)
+        absent = set(documented) - set(actual)
+        if not _tf_installed():
+            absent.discard('/tf')  # published only where tf2_msgs is installed
+        assert not absent, 'docs/interface.md Topics: %s does not %s %s' % (
+            word, column.replace('er', ''), sorted(absent))
+
+
+def test_every_service_is_documented_and_every_documented_one_exists(running):
+    words = set(nodes().values())
+    rows = section_rows('Services')
+    for word, seen in running.items():
+        actual = {s: types for s, types in seen['srv'].items()
+                  if s.rsplit('/', 1)[-1] not in _PARAMETER_SERVICES}
+        documented = {code(r['service']): r for r in rows
+                      if word in node_words(r['node'], words)}
+        assert set(actual) == set(documented), (word, sorted(actual), sorted(documented))
+        for service, types in actual.items():
+            for t in types:
+                assert '`%s`' % t in documented[service]['type'], (word, service, t)
