@@ -12,9 +12,9 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.clock import Clock, ClockType
+from rosidl_parser.definition import NamespacedType
 
 from .bag import type_name
-from .ros_params import unknown_overrides
 from .stamps import stamp_ns
 from .topic_watch import Rule, TopicWatch
 
@@ -138,18 +138,25 @@ def start_up_line(node, mode):
 
 
 def started(node, mode, rules):
-    """
-    Call at the end of a node's __init__: the start-up INFO line, then the TopicWatcher.
-
-    Before them, a warning for every parameter override the node does not know (a typo).
-    """
-    for name in unknown_overrides(node):
-        node.get_logger().warning(
-            'parameter %s: given, but %s has no such parameter (a typo?); ignored'
-            % (name, node.get_fully_qualified_name()))
+    """Call at the end of a node's __init__: the start-up INFO line, then the TopicWatcher."""
     watcher = TopicWatcher(node, rules)
     node.get_logger().info(start_up_line(node, mode))
     return watcher
+
+
+def unchecked(msg_class):
+    """
+    Build a message of msg_class, and every message in it, whose fields are set unchecked.
+
+    rosidl's setters check each value's type and range (in Python, per element); a node that
+    refills one message with its own floats many times a second pays more for the checks
+    than for the publish. Only for values the node made itself, never for input.
+    """
+    msg = msg_class(check_fields=False)
+    for name, slot in zip(msg.get_fields_and_field_types(), msg.SLOT_TYPES):
+        if isinstance(slot, NamespacedType):
+            setattr(msg, name, unchecked(type(getattr(msg, name))))
+    return msg
 
 
 def stamp_to_sec(stamp):

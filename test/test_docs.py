@@ -240,20 +240,23 @@ def _graph(node, name, ns):
 @pytest.fixture(scope='module')
 def running(rclpy_context):
     """
-    Every node of the package run once with the defaults: its graph and /diagnostics keys.
+    Run every node of the package with the defaults: its graph and /diagnostics keys.
 
-    A node that can own the time does (publish_clock), so that its /clock is seen too.
-    Returns {word: {'pub', 'sub', 'srv': {name: [types]}, 'keys': {status name: {keys}}}}.
+    A node that can own the time (publish_clock) runs twice, owning it and following the
+    node clock, so that what either mode has is seen. Returns {word: {'pub', 'sub', 'srv':
+    {name: [types]}, 'keys': {'node', 'topics': {keys}}}}, the union over its runs.
     """
     from mecanum_base.harness import NodeProcess, TestNode
     ns = '/docs_%d' % os.getpid()
     test_node = TestNode('docs_check_%d' % os.getpid())
     diag = test_node.collect(DiagnosticArray, '/diagnostics', 1000)
-    procs = {}
+    runs = []  # (word, executable, namespace, process)
     for name, word in nodes().items():
         declared = {p.name for p in params.SCHEMA if word in p.nodes}
-        extra = {'publish_clock': True} if 'publish_clock' in declared else {}
-        procs[word] = (name, NodeProcess(name, namespace=ns, params=extra))
+        modes = [{'publish_clock': True}, {}] if 'publish_clock' in declared else [{}]
+        for i, extra in enumerate(modes):
+            where = '%s/%s%d' % (ns, word, i)
+            runs.append((word, name, where, NodeProcess(name, namespace=where, params=extra)))
     try:
         statuses = {}
 
@@ -261,20 +264,23 @@ def running(rclpy_context):
             for msg in diag.messages:
                 for st in msg.status:
                     statuses.setdefault(st.name, {kv.key for kv in st.values})
-            return all('%s/%s' % (ns, n) in statuses and '%s/%s: topics' % (ns, n) in statuses
-                       for n, _ in procs.values())
-        assert wait_until(seen, 30.0), (sorted(statuses), [p.output() for _, p in
-                                                           procs.values()])
+            return all('%s/%s' % (w, n) in statuses and '%s/%s: topics' % (w, n) in statuses
+                       for _, n, w, _ in runs)
+        assert wait_until(seen, 30.0), (sorted(statuses), [p.output() for *_, p in runs])
         time.sleep(2.0)  # the graph's endpoints of the new processes, all discovered
         out = {}
-        for word, (name, proc) in procs.items():
-            pub, sub, srv = _graph(test_node.node, name, ns)
-            out[word] = {'pub': pub, 'sub': sub, 'srv': srv, 'output': proc.output(),
-                         'keys': {'node': statuses['%s/%s' % (ns, name)],
-                                  'topics': statuses['%s/%s: topics' % (ns, name)]}}
+        for word, name, where, proc in runs:
+            pub, sub, srv = _graph(test_node.node, name, where)
+            got = out.setdefault(word, {'pub': {}, 'sub': {}, 'srv': {},
+                                        'keys': {'node': set(), 'topics': set()}})
+            for kind, found in (('pub', pub), ('sub', sub), ('srv', srv)):
+                for topic, types in found.items():
+                    got[kind][topic] = sorted(set(got[kind].get(topic, [])) | set(types))
+            got['keys']['node'] |= statuses['%s/%s' % (where, name)]
+            got['keys']['topics'] |= statuses['%s/%s: topics' % (where, name)]
         yield out
     finally:
-        for _, proc in procs.values():
+        for *_, proc in runs:
             proc.stop()
         test_node.close()
 
