@@ -59,9 +59,11 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', ['config/mecanum_base.yaml']),
-        ('share/' + package_name + '/launch', sorted(glob.glob('launch/*.launch.xml'))),
+        ('share/' + package_name + '/launch',
+         sorted(glob.glob('launch/*.launch.xml') + glob.glob('launch/*.launch.py'))),
     ],
-    install_requires=['setuptools', 'numpy'],
+    # mcap, mcap-ros2-support: --record and mecanum_calibrate --bag (mecanum_base/bag.py)
+    install_requires=['setuptools', 'numpy', 'mcap', 'mcap-ros2-support'],
     extras_require={'plot': ['matplotlib']},
     zip_safe=True,
     maintainer='mecanum_base maintainers',

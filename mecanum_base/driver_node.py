@@ -24,6 +24,7 @@ from .params import DRIVER
 from .ros_common import BadInput, cmd_vel_rule, diagnostic_status, sole_publisher, started
 from .ros_params import declare_schema
 from .ros_runtime import main_for
+from .stamps import set_stamp, stamp_ns
 
 try:  # tf2_msgs is not on PyPI: publish /tf only where it is installed
     from tf2_msgs.msg import TFMessage
@@ -38,7 +39,8 @@ class MecanumDriver(Node):
 
     def __init__(self, **kwargs):
         super().__init__('mecanum_driver', **kwargs)  # kwargs: rclpy Node's (namespace=)
-        self.bad = BadInput(self.get_logger())
+        self.bad = BadInput(self.get_logger(), (CommandPath.NOT_FINITE, CommandPath.STALE,
+                                                *sorted(FeedbackPath.DROPPED), 'nan_output'))
         self.last_feedback_ns = None   # arrival of the last wheel_states, node clock [ns]
         self._wheel_msg = Float64MultiArray()
         self._sample = Sample()
@@ -49,6 +51,7 @@ class MecanumDriver(Node):
         self.p = None
         self._clock_offset_ns = 0      # the feed's clock offset last logged
         self._resets_seen = 0          # encoder_resets at the last status
+        self._clock_stopped = False    # as the watchdog last found it
         # The steady clock: the watchdog on the ROS clock, and the status, run on it.
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._configure(declare_schema(self, DRIVER, self._configure))
@@ -122,7 +125,7 @@ class MecanumDriver(Node):
 
     def _on_cmd_vel_stamped(self, msg):
         stamp = msg.header.stamp
-        self._take_command(msg.twist, stamp.sec * 1_000_000_000 + stamp.nanosec)
+        self._take_command(msg.twist, stamp_ns(stamp))
 
     def _take_command(self, twist, stamp_ns):
         now = self.get_clock().now()
@@ -176,13 +179,15 @@ class MecanumDriver(Node):
         now_ns = self.get_clock().now().nanoseconds
         steady_ns = self.steady.now().nanoseconds
         watch, log = self.watch, self.get_logger()
-        change = watch.update(now_ns, steady_ns)
-        if change == ClockWatch.STOPPED:
+        stops = watch.stops
+        was_stopped, stopped = self._clock_stopped, watch.update(now_ns, steady_ns)
+        self._clock_stopped = stopped
+        if watch.stops != stops:  # logged once a stop
             log.error('clock stopped: the ROS clock has not moved for %.2f s of wall time '
                       '(use_sim_time %s: no /clock?); cmd_vel times out on the wall clock '
-                      'until it moves' % (watch.still_for_ns(steady_ns) * 1e-9,
+                      'until it moves' % (watch.stalled_for(steady_ns),
                                           str(self.get_parameter('use_sim_time').value).lower()))
-        elif change == ClockWatch.MOVING:
+        elif was_stopped and not stopped:
             log.info('the ROS clock moves again: the cmd_vel timeout on it')
         if watch.expired(steady_ns) and self.command.moving:
             log.error('clock stopped: no cmd_vel for cmd_vel_timeout of wall time, wheels '
@@ -195,9 +200,7 @@ class MecanumDriver(Node):
             return
         if self.p['open_loop']:  # the pose of the commanded twist
             self.feedback.update_open_loop(commanded.twist, commanded.t_ns)
-            stamp = self._stamp
-            stamp.sec, stamp.nanosec = divmod(commanded.t_ns, 1_000_000_000)
-            self._publish_odometry(stamp)
+            self._publish_odometry(set_stamp(self._stamp, commanded.t_ns))
         self._wheel_msg.data = commanded.wheels
         self.wheel_pub.publish(self._wheel_msg)
 
@@ -230,7 +233,7 @@ class MecanumDriver(Node):
         now_ns = self.get_clock().now().nanoseconds
         stamp = msg.header.stamp
         s = self._sample
-        s.stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        s.stamp_ns = stamp_ns(stamp)
         s.name, s.position, s.velocity, s.effort = msg.name, msg.position, msg.velocity, \
             msg.effort
         f = self.feedback
@@ -252,7 +255,7 @@ class MecanumDriver(Node):
             self._log_fault(reason)
         t_ns = f.newest_ns
         stamp = self._stamp
-        stamp.sec, stamp.nanosec = divmod(t_ns, 1_000_000_000)
+        set_stamp(stamp, t_ns)
         self._publish_odometry(stamp)
 
     def _log_fault(self, reason):
@@ -340,11 +343,11 @@ class MecanumDriver(Node):
              % (f.clock_offset_ns * 1e-9)),
             (self.bad.total, '%d bad inputs ignored' % self.bad.total)) if wrong]
         level = DiagnosticStatus.WARN if warnings else DiagnosticStatus.OK
-        if self.watch.stopped:
+        if self._clock_stopped:
             level = DiagnosticStatus.ERROR
             warnings.insert(0, 'clock stopped: no ROS time for %.1f s of wall time, cmd_vel '
-                            'times out on the wall clock' % (
-                                self.watch.still_for_ns(self.steady.now().nanoseconds) * 1e-9))
+                            'times out on the wall clock' % self.watch.stalled_for(
+                                self.steady.now().nanoseconds))
         message = '; '.join(warnings) or 'ok'
         msg = DiagnosticArray()
         msg.header.stamp = now.to_msg()

@@ -11,6 +11,7 @@ desaturation, limits and odometry stay finite (test_params' property test). Each
 written once, as `bounds`: the check and the ROS descriptor's range both come from it.
 """
 
+from array import array
 from dataclasses import dataclass, field
 import math
 from typing import Callable, Optional, Tuple
@@ -23,16 +24,6 @@ DYNAMICS_MODELS = ('paper', 'rigid_body', 'roller_contact')
 
 def _finite(v):
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def positive(v):
-    """Reason v is refused, or None; with bounds, a lower bound > 0 says it better."""
-    return None if _finite(v) and v > 0 else 'must be a finite number > 0'
-
-
-def non_negative(v):
-    """Reason v is refused, or None."""
-    return None if _finite(v) and v >= 0 else 'must be a finite number >= 0'
 
 
 def any_value(v):
@@ -82,8 +73,32 @@ def center_of_mass_point(v):
 def four_radius_scales(v):
     """Reason v is refused, or None."""
     values = list(v)
-    if len(values) != 4 or not all(_finite(x) and 0.5 <= x <= 2.0 for x in values):
-        return 'must be 4 finite factors in [0.5, 2] (wheel order)'
+    lo, hi = SCALE_RANGE
+    if len(values) != 4 or not all(_finite(x) and lo <= x <= hi for x in values):
+        return 'must be 4 finite factors in [%g, %g] (wheel order)' % SCALE_RANGE
+    return None
+
+
+def pose_2d(v):
+    """Reason v is refused, or None."""
+    values = list(v)
+    if len(values) != 3 or not all(_finite(x) and abs(x) <= 1.0e6 for x in values):
+        return 'must be 3 finite numbers [x, y, yaw] in m and rad, each at most 1e6 in size'
+    return None
+
+
+def robot_names(v):
+    """Reason v is refused, or None: distinct names that can each be a ROS namespace."""
+    names = list(v)
+    if not all(isinstance(n, str) for n in names):
+        return 'must be a list of strings'
+    if len(set(names)) != len(names):
+        return 'must be distinct names'
+    for n in names:
+        if not (n and (n[0].isalpha() or n[0] == '_')
+                and all(c.isalnum() or c == '_' for c in n)):
+            return ('must be names of letters, digits and _ (not starting with a digit), '
+                    'each a namespace: %r is not' % n)
     return None
 
 
@@ -111,7 +126,8 @@ def _type_reason(default, value):
     if isinstance(default, str):
         return None if isinstance(value, str) else 'must be a string'
     if isinstance(default, list):
-        if not isinstance(value, (list, tuple)):
+        # rclpy hands array parameters set at run time over as array.array ('d', 'q')
+        if not isinstance(value, (list, tuple, array)):
             return 'must be a list'
         if default and any(_type_reason(default[0], v) for v in value):
             return 'must be a list of ' + _TYPE_NAMES[type(default[0])]
@@ -125,6 +141,8 @@ def range_text(bounds):
 
 def refusal(name, value, reason):
     """Word a refusal: one wording for all, at start-up and at run time."""
+    if isinstance(value, array):
+        value = value.tolist()  # as the user wrote it, not as rclpy holds it
     return 'parameter %s: %r refused, %s' % (name, value, reason)
 
 
@@ -294,6 +312,14 @@ SCHEMA = (
     Param('actual_wheel_radius_scale', [1.0, 1.0, 1.0, 1.0],
           'true radius of each wheel over wheel_radius, wheel order; seen by the sim only',
           frozenset((SIM,)), four_radius_scales),
+    Param('initial_pose', [0.0, 0.0, 0.0],
+          'where the base starts on the floor: [x, y, yaw] [m, m, rad] in the ground_truth '
+          'frame (read at start-up)', frozenset((SIM,)), pose_2d),
+    # Simulated base: a fleet in one process (fleet.py).
+    Param('robots', [],
+          'names of the bases of a fleet, each under its own namespace (robot1/wheel_states); '
+          "empty: one base, as the node's own (read at start-up)", frozenset((SIM,)),
+          robot_names),
 )
 
 BY_NAME = {p.name: p for p in SCHEMA}

@@ -12,17 +12,25 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.clock import Clock, ClockType
+from rosidl_parser.definition import NamespacedType
 
+from .bag import type_name
+from .stamps import stamp_ns
 from .topic_watch import Rule, TopicWatch
 
 
 class BadInput:
-    """Counts bad input by kind and logs a warning at most once per period and kind."""
+    """
+    Counts bad input by kind and logs a warning at most once per period and kind.
 
-    def __init__(self, logger, period=2.0):
+    kinds: those the node can see, counted from 0 (so /diagnostics shows them all from the
+    start); another kind is counted from its first.
+    """
+
+    def __init__(self, logger, kinds=(), period=2.0):
         self.logger = logger
         self.period = period
-        self.counts = Counter()
+        self.counts = Counter(dict.fromkeys(kinds, 0))
         self._last_log = {}
 
     def __call__(self, kind, message):
@@ -45,11 +53,6 @@ def diagnostic_status(name, level, message, values):
         level=level, name=name, message=message, hardware_id='mecanum_base',
         values=[KeyValue(key=k, value=('%.6g' % v) if isinstance(v, float) else str(v))
                 for k, v in values.items()])
-
-
-def type_name(msg_class):
-    """Return the ROS name of a message class as the graph shows it (pkg/msg/Name)."""
-    return '%s/msg/%s' % (msg_class.__module__.split('.')[0], msg_class.__name__)
 
 
 def sole_publisher(topic, who):
@@ -141,6 +144,21 @@ def started(node, mode, rules):
     return watcher
 
 
+def unchecked(msg_class):
+    """
+    Build a message of msg_class, and every message in it, whose fields are set unchecked.
+
+    rosidl's setters check each value's type and range (in Python, per element); a node that
+    refills one message with its own floats many times a second pays more for the checks
+    than for the publish. Only for values the node made itself, never for input.
+    """
+    msg = msg_class(check_fields=False)
+    for name, slot in zip(msg.get_fields_and_field_types(), msg.SLOT_TYPES):
+        if isinstance(slot, NamespacedType):
+            setattr(msg, name, unchecked(type(getattr(msg, name))))
+    return msg
+
+
 def stamp_to_sec(stamp):
-    """builtin_interfaces/Time -> float seconds."""
-    return stamp.sec + stamp.nanosec * 1e-9
+    """builtin_interfaces/Time -> float seconds (for tests and reports; the nodes keep ns)."""
+    return stamp_ns(stamp) * 1e-9
