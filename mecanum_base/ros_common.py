@@ -14,16 +14,23 @@ from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.clock import Clock, ClockType
 from rosidl_parser.definition import NamespacedType
 
+from .bag import type_name
+from .stamps import stamp_ns
 from .topic_watch import Rule, TopicWatch
 
 
 class BadInput:
-    """Counts bad input by kind and logs a warning at most once per period and kind."""
+    """
+    Counts bad input by kind and logs a warning at most once per period and kind.
 
-    def __init__(self, logger, period=2.0):
+    kinds: those the node can see, counted from 0 (so /diagnostics shows them all from the
+    start); another kind is counted from its first.
+    """
+
+    def __init__(self, logger, kinds=(), period=2.0):
         self.logger = logger
         self.period = period
-        self.counts = Counter()
+        self.counts = Counter(dict.fromkeys(kinds, 0))
         self._last_log = {}
 
     def __call__(self, kind, message):
@@ -46,11 +53,6 @@ def diagnostic_status(name, level, message, values):
         level=level, name=name, message=message, hardware_id='mecanum_base',
         values=[KeyValue(key=k, value=('%.6g' % v) if isinstance(v, float) else str(v))
                 for k, v in values.items()])
-
-
-def type_name(msg_class):
-    """Return the ROS name of a message class as the graph shows it (pkg/msg/Name)."""
-    return '%s/msg/%s' % (msg_class.__module__.split('.')[0], msg_class.__name__)
 
 
 def sole_publisher(topic, who):
@@ -158,5 +160,5 @@ def unchecked(msg_class):
 
 
 def stamp_to_sec(stamp):
-    """builtin_interfaces/Time -> float seconds."""
-    return stamp.sec + stamp.nanosec * 1e-9
+    """builtin_interfaces/Time -> float seconds (for tests and reports; the nodes keep ns)."""
+    return stamp_ns(stamp) * 1e-9
