@@ -120,7 +120,7 @@ def demo_path(seconds, **params):
 
 
 ROUNDS = 3
-NODE_ROUNDS = 2
+NODE_ROUNDS = 3
 JITTER_SECONDS = 5.0
 DEMO_MODELS = (
     ('paper', {'dynamics_model': 'paper'}),
@@ -226,14 +226,34 @@ class DemoCommands:
 
 
 class Dispatch:
-    """The bench's one /clock subscription: each message to the callables in `to`."""
+    """
+    The bench's one /clock subscription: each message to the callables in `to`.
+
+    Only from the start of the sim of this run on: a loaded bench process may still hold a
+    backlog of the last run's /clock when the next one starts, so until a stamp within the
+    first START seconds comes (every sim starts at 0), messages are dropped.
+    """
+
+    START = 0.5
 
     def __init__(self):
-        self.to = []
+        self._to, self.started = [], False
+
+    @property
+    def to(self):
+        """Return the callables of this run."""
+        return self._to
+
+    @to.setter
+    def to(self, callables):
+        self._to, self.started = list(callables), False
 
     def __call__(self, msg):
-        for f in self.to:
-            f(msg)
+        if not self.started:
+            self.started = stamp_to_sec(msg.clock) < self.START
+        if self.started:
+            for f in self._to:
+                f(msg)
 
 
 CLOCK = Dispatch()  # subscribed once (destroying a subscription under the spin is a race)
