@@ -226,34 +226,14 @@ class DemoCommands:
 
 
 class Dispatch:
-    """
-    The bench's one /clock subscription: each message to the callables in `to`.
-
-    Only from the start of the sim of this run on: a loaded bench process may still hold a
-    backlog of the last run's /clock when the next one starts, so until a stamp within the
-    first START seconds comes (every sim starts at 0), messages are dropped.
-    """
-
-    START = 0.5
+    """The bench's one /clock subscription: each message to the callables in `to`."""
 
     def __init__(self):
-        self._to, self.started = [], False
-
-    @property
-    def to(self):
-        """Return the callables of this run."""
-        return self._to
-
-    @to.setter
-    def to(self, callables):
-        self._to, self.started = list(callables), False
+        self.to = []
 
     def __call__(self, msg):
-        if not self.started:
-            self.started = stamp_to_sec(msg.clock) < self.START
-        if self.started:
-            for f in self._to:
-                f(msg)
+        for f in self.to:
+            f(msg)
 
 
 CLOCK = Dispatch()  # subscribed once (destroying a subscription under the spin is a race)
@@ -289,6 +269,11 @@ def node_rtf(test, seconds, params, label, process=NodeProcess):
         with clock.cond:
             msgs, times = list(clock.messages), list(clock.times)
         t = [stamp_to_sec(m.clock) for m in msgs]
+        # A loaded bench may still hold a backlog of the last run's /clock: this run's sim
+        # is the increasing series after the last step back.
+        back = [k for k in range(1, len(t)) if t[k] < t[k - 1]]
+        if back:
+            t, times = t[back[-1]:], times[back[-1]:]
         if len(t) < 2:
             tail = sim.output()[-2000:] if process is not None else ''
             print('  %s: no /clock in the window: %s' % (label, tail))
@@ -374,7 +359,7 @@ def main():
     Baseline.script = baseline_node()
     rclpy.init()
     test = TestNode('bench_sim')
-    test.node.create_subscription(Clock, '/clock', CLOCK, 1000)
+    test.node.create_subscription(Clock, '/clock', CLOCK, 100)
     node_best, jitter = {}, {'new': [], 'baseline': []}
     try:
         reported = node_rtf_reported(test, args.seconds)
