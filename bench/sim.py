@@ -453,8 +453,9 @@ def main():
         '',
         '| node | p50 [ms] | p99 [ms] | max [ms] |',
         '|---|---|---|---|',
-    ] + ['| %s | %.2f | %.2f | %.2f |' % ((who,) + min(jitter[who], key=lambda j: j[1]))
-         for who in ('baseline', 'new')] + [
+    ] + ['| %s | %.2f | %.2f | %.2f |' % ((name,) + min(jitter[who], key=lambda j: j[1]))
+         for who, name in (('baseline', 'the old node (%s)' % BASELINE), ('new', 'mecanum_sim'))
+         ] + [
         '',
         'Targets: on the demo path roller_contact >= 100x real time, the paper model '
         '>= 400x; the node >= 0.7 of the publish ceiling in every model (>= 0.5 with '
@@ -497,6 +498,11 @@ NOTES = [
     'process: the bound column above. Where the physics costs as much as the publishing '
     '(every model but paper), 0.7 of the ceiling is out of reach for this design; the '
     'physics must get cheaper first.',
+    '- The refilled messages save little: in one process, the old and the new node, 2000 '
+    'periods of publishing each, five times alternately: 26-32 us per period for both. On '
+    'this shared machine the node is as fast as before within the noise (the rounds above '
+    'scatter by a factor of two; the best of each is shown, so a single lucky round can '
+    'even pass the bound).',
 ]
 
 
