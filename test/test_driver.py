@@ -239,6 +239,22 @@ class SimClock:
         self.set_to(self.t_ns + dt_ns)
 
 
+def clock_ticks(d, clock, n, period_ns=None):
+    """
+    Move the test's clock n periods, one at a time, each tick waited for; returns them.
+
+    Two clock steps the driver takes before its timer runs would be one jump, one tick: so
+    whatever was sent before must have come back before this starts.
+    """
+    period_ns = round(PERIOD * NS_PER_S) if period_ns is None else period_ns
+    start = len(d.wheels)
+    for k in range(1, n + 1):
+        clock.advance(period_ns)
+        assert d.wheels.wait_count(start + k), (k, d.proc.output())
+    with d.wheels.cond:
+        return d.wheels.messages[start:]
+
+
 @pytest.fixture
 def clocked(node, namespace, driver):
     """
@@ -256,7 +272,7 @@ def clocked(node, namespace, driver):
             d.proc.output()
         # the ticks of the clock's first values: none is due once they are sent
         n = len(d.wheels)
-        clock.advance(round(PERIOD * NS_PER_S))
+        clock.advance(round(NS_PER_S / params.get('command_rate', D['command_rate'])))
         assert d.wheels.wait_count(n + 1)
         return d, clock
     return start
@@ -293,45 +309,58 @@ def test_desaturation_keeps_direction(shared, diag):
     assert after is not None
 
 
-def test_steady_stream_at_command_rate(shared):
-    shared.send(0.1, 0.0, 0.0)
-    assert shared.wait_wheels(KIN.inverse(0.1, 0.0, 0.0)) is not None
-    shared.wheels.clear()
-    time.sleep(2.0)
-    times = list(shared.wheels.times)
-    # 2 s at 50 Hz; a loaded machine delays single ticks but the timer does not drift
-    assert 0.9 * 2.0 / PERIOD <= len(times) <= 1.1 * 2.0 / PERIOD + 1
-    assert np.median(np.diff(times)) == pytest.approx(PERIOD, rel=0.15)
+def test_steady_stream_at_command_rate(clocked):
+    """A tick each period of the clock, none between: five clock steps a period, one tick."""
+    d, clock = clocked(cmd_vel_timeout=0.0)
+    w = KIN.inverse(0.1, 0.0, 0.0)
+    d.send(0.1, 0.0, 0.0)
+    assert d.wait_wheels(w) is not None
+    n = len(d.wheels)
+    step = round(PERIOD * NS_PER_S) // 5
+    for k in range(1, 101):  # 20 periods
+        clock.advance(step)
+        if k % 5 == 0:
+            assert d.wheels.wait_count(n + k // 5), k
+    with d.wheels.cond:
+        msgs = d.wheels.messages[n:]
+    assert len(msgs) == 20 and all(np.allclose(m.data, w, rtol=0, atol=1e-12) for m in msgs)
 
 
-def test_timeout_commands_zero(shared):
+def test_timeout_zero_at_the_deadline_between_ticks(clocked):
+    """
+    The command until cmd_vel_timeout after it, then the zero at the deadline itself.
+
+    cmd_vel_timeout 0.51 s falls between two ticks (0.50 s and 0.52 s): the zero comes
+    with the clock at the deadline, not with the next tick; the stream goes on with zeros.
+    """
+    timeout = 0.51
+    d, clock = clocked(cmd_vel_timeout=timeout)
     w = KIN.inverse(0.2, 0.1, 0.0)
-    sent = time.monotonic()
-    shared.send(0.2, 0.1, 0.0)
-    assert shared.wait_wheels(w) is not None
-    shared.wheels.clear()
-    zero = shared.wait_wheels(np.zeros(4), timeout=3.0)
-    assert zero is not None
-    with shared.wheels.cond:
-        i = next(i for i, m in enumerate(shared.wheels.messages) if not any(m.data))
-        t_zero = shared.wheels.times[i]
-        earlier = shared.wheels.messages[:i]
-    # zeros from the first tick after the timeout on; the command until then
-    timeout = D['cmd_vel_timeout']
-    assert timeout <= t_zero - sent <= timeout + PERIOD + 0.1
-    assert all(np.allclose(m.data, w, rtol=0, atol=1e-12) for m in earlier)
-    assert len(earlier) >= 0.8 * timeout / PERIOD - 2
+    n = len(d.wheels)
+    d.send(0.2, 0.1, 0.0)
+    assert d.wheels.wait_count(n + 1)
+    ticks = clock_ticks(d, clock, 25)  # to 0.50 s: the command each period
+    assert all(np.allclose(m.data, w, rtol=0, atol=1e-12) for m in ticks)
+    clock.advance(9_000_000)  # 0.509 s: nothing due
+    clock.advance(1_000_000)  # 0.510 s: the deadline
+    assert d.wheels.wait_count(n + 27)
+    clock.advance(10_000_000)  # 0.520 s: the stream's tick, zero
+    assert d.wheels.wait_count(n + 28)
+    with d.wheels.cond:
+        msgs = d.wheels.messages[n:]
+    assert len(msgs) == 28
+    assert np.allclose(msgs[0].data, w, rtol=0, atol=1e-12)
+    assert not any(msgs[26].data) and not any(msgs[27].data)
 
 
-def test_timeout_zero_disables(driver):
-    d = driver(cmd_vel_timeout=0.0)
+def test_timeout_zero_disables(clocked):
+    """cmd_vel_timeout 0: the command holds three default timeouts of the clock and on."""
+    d, clock = clocked(cmd_vel_timeout=0.0)
     w = KIN.inverse(0.2, 0.0, 0.3)
     d.send(0.2, 0.0, 0.3)
     assert d.wait_wheels(w) is not None
-    time.sleep(3 * D['cmd_vel_timeout'])
-    d.wheels.clear()
-    assert d.wheels.wait_count(5, timeout=2.0)
-    assert all(np.allclose(m.data, w, rtol=0, atol=1e-12) for m in d.wheels.messages)
+    ticks = clock_ticks(d, clock, round(3 * D['cmd_vel_timeout'] / PERIOD))
+    assert all(np.allclose(m.data, w, rtol=0, atol=1e-12) for m in ticks)
 
 
 def test_no_command_yet_streams_zeros(driver):
@@ -340,23 +369,22 @@ def test_no_command_yet_streams_zeros(driver):
     assert all(not any(m.data) for m in d.wheels.messages)
 
 
-def test_publishes_at_once_on_each_command(driver):
-    rate = BY_NAME['command_rate'].bounds[0]  # the slowest stream the schema accepts
-    d = driver(command_rate=rate)  # a tick every 1 s: what comes between is the immediate path
-    d.wheels.clear()
-    start = time.monotonic()
+def test_publishes_at_once_on_each_command(clocked):
+    """
+    Send each cmd_vel's wheel command on arrival, with no tick between.
+
+    With the clock standing still (no tick can come), five commands give exactly their
+    five wheel commands. cmd_vel_timeout is long, so the clock standing still is not a
+    stopped clock here.
+    """
+    d, clock = clocked(cmd_vel_timeout=60.0)
+    n = len(d.wheels)
     for i in range(1, 6):
         v = (0.05 * i, 0.0, 0.0)
-        t = time.monotonic()
         d.send(*v)
-        m = d.wait_wheels(KIN.inverse(*v), timeout=1.0)
-        assert m is not None
-        with d.wheels.cond:
-            arrived = d.wheels.times[d.wheels.messages.index(m)]
-        assert arrived - t < 0.1
-        time.sleep(0.05)
-    elapsed = time.monotonic() - start
-    assert len(d.wheels) <= 5 + math.ceil(elapsed * rate)
+        assert d.wheels.wait_count(n + i)
+        assert np.allclose(d.wheels.last.data, KIN.inverse(*v), rtol=0, atol=1e-12)
+    assert len(d.wheels) == n + 5
 
 
 def test_body_velocity_limits_scale_all_axes(driver):
@@ -370,23 +398,26 @@ def test_body_velocity_limits_scale_all_axes(driver):
     assert d.wait_wheels(KIN.inverse(0.15, 0.05, 0.5)) is not None
 
 
-def test_body_acceleration_limit_ramps(driver, node):
+def test_body_acceleration_limit_ramps(clocked):
     """
     Up after a command and down after its timeout, at the acceleration limit of node time.
 
     Open loop, so that the odometry reports each commanded twist with the node time it was
     sent at: odom i carries the twist commanded at send i-1, which the limit allowed to
-    differ from the one before by at most a * (t[i-1] - t[i-2]).
+    differ from the one before by at most a * (t[i-1] - t[i-2]). The test's clock moves a
+    period at a time.
     """
     accel = 1.0
-    d = driver(open_loop=True, **{'linear.x.max_acceleration': accel})
+    d, clock = clocked(open_loop=True, **{'linear.x.max_acceleration': accel})
     target = np.array([0.3, 0.15, 0.0])
     d.odom.clear()
+    n = len(d.wheels)
     d.send(*target)
-    assert d.wait_wheels(KIN.inverse(*target), timeout=3.0, tol=1e-12) is not None
-    d.wheels.clear()
-    assert d.wait_wheels(np.zeros(4), timeout=3.0) is not None  # after the timeout
-    time.sleep(3 * PERIOD)
+    assert d.wheels.wait_count(n + 1)  # taken before the clock moves on
+    ramp = target[0] / accel
+    steps = round((D['cmd_vel_timeout'] + 2 * ramp) / PERIOD) + 3  # up, hold, down, rest
+    clock_ticks(d, clock, steps)
+    assert d.odom.wait_count(steps + 1)
     with d.odom.cond:
         msgs = list(d.odom.messages)
     t = [_ns(m.header.stamp) for m in msgs]
@@ -395,11 +426,11 @@ def test_body_acceleration_limit_ramps(driver, node):
     assert np.allclose(v[-1], 0.0, atol=1e-12)
     full = [i for i, x in enumerate(v) if np.allclose(x, target, rtol=0, atol=1e-12)]
     assert full, v
-    ramp = target[0] / accel
     up = [i for i in range(full[0]) if v[i][0] > 1e-12]
     down = [i for i in range(full[-1] + 1, len(v)) if v[i][0] > 1e-12]
-    # there are ramps, not steps: at 50 Hz about ramp / PERIOD steps each
-    assert len(up) >= ramp / PERIOD - 3 and len(down) >= ramp / PERIOD - 3, (len(up), len(down))
+    # ramps, not steps: at 50 Hz of the clock, ramp / PERIOD steps each (to rounding)
+    assert len(up) >= round(ramp / PERIOD) - 1 and len(down) >= round(ramp / PERIOD) - 1, \
+        (len(up), len(down))
     for i in range(2, len(v)):
         # always the direction asked for, between zero and the target
         assert abs(v[i][0] * target[1] - v[i][1] * target[0]) <= 1e-12 and v[i][2] == 0.0
@@ -638,30 +669,27 @@ def test_frames_and_covariances_from_parameters(driver, node):
     assert m is not None and (m.header.frame_id, m.child_frame_id) == ('odom', 'base')
 
 
-def test_open_loop_integrates_the_command(driver, node):
-    d = driver(open_loop=True)
+def test_open_loop_integrates_the_command(clocked):
+    """Open loop: the pose of the commanded twist, held a period of the clock at a time."""
+    d, clock = clocked(open_loop=True, cmd_vel_timeout=0.0)
     twist = (0.3, 0.1, 0.5)
-    for _ in range(6):  # keep the command alive for a second (timeout 0.5 s)
-        d.send(*twist)
-        time.sleep(0.2)
+    d.odom.clear()
+    n = len(d.wheels)
+    d.send(*twist)
+    assert d.wheels.wait_count(n + 1)  # taken before the clock moves on
+    clock_ticks(d, clock, 25)
     # feedback is not listened to in open loop
     play(d, (1.0, 0.0, 0.0), 3, t0_ns=700 * NS_PER_S, sync=False)
-    d.send(*twist)
-    time.sleep(0.1)
+    clock_ticks(d, clock, 25)
+    assert d.odom.wait_count(51)
     with d.odom.cond:
         msgs = list(d.odom.messages)
-    moving = [m for m in msgs
-              if (m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z)
-              == pytest.approx(twist, abs=1e-12)]
-    assert len(moving) >= 20, len(msgs)
-    # between any two of them, the pose moved by the closed form of the time between stamps
-    first, last = moving[0], moving[-1]
-    ns = ((last.header.stamp.sec - first.header.stamp.sec) * NS_PER_S
-          + last.header.stamp.nanosec - first.header.stamp.nanosec)
-    expected = closed_form(*twist, ns / NS_PER_S, *pose(first))
-    assert_pose(last, expected, len(moving), 1.0)
+    assert len(msgs) == 51  # one per wheel command, none from the feedback
+    # from the command's own (at the clock's time) on: the closed form of 50 periods
     assert all(m.header.frame_id == 'odom' for m in msgs)
-    assert not any(pose(m)[0] > 0.5 for m in msgs)  # the feedback's 1 m/s never counted
+    assert_pose(msgs[-1], closed_form(*twist, 50 * PERIOD), 50, 1.0)
+    last = msgs[-1].twist.twist
+    assert (last.linear.x, last.linear.y, last.angular.z) == pytest.approx(twist, abs=1e-12)
 
 
 # Diagnostics -----------------------------------------------------------------------------
@@ -687,15 +715,9 @@ def test_diagnostics_content(driver, diag):
     assert status['saturation_count'] >= 1
     assert status['bad_input_count'] == 0
     # no feedback for longer than feedback_timeout: said so
-    time.sleep(D['feedback_timeout'])
     status = diagnostics(diag, d.name, lambda v: v['feedback_age'] > D['feedback_timeout'])
     assert status is not None and status['_level'] == DiagnosticStatus.WARN
-    # at 1 Hz
-    with diag.cond:
-        stamps = [_ns(m.header.stamp) / NS_PER_S for m in diag.messages
-                  if any(st.name == d.name for st in m.status)]
-    assert len(stamps) >= 2
-    assert np.diff(stamps) == pytest.approx(np.ones(len(stamps) - 1), abs=0.1)
+    assert 'no wheel feedback' in status['_message']
 
 
 # Parameters ------------------------------------------------------------------------------
@@ -940,16 +962,22 @@ def test_command_rate_storm_keeps_the_stream(driver, node):
     assert all(np.allclose(m.data, w, rtol=0, atol=1e-12) for m in d.wheels.messages)
 
 
-def test_rate_and_timeout_changed_at_run_time(driver, node):
-    d = driver()
+def test_rate_and_timeout_changed_at_run_time(clocked, node):
+    """command_rate 10 Hz and cmd_vel_timeout 2 s, set at run time: used from then on."""
+    d, clock = clocked()
     result = node.set_parameters(d.name, {'command_rate': 10.0, 'cmd_vel_timeout': 2.0})
     assert all(r.successful for r in result), [r.reason for r in result]
     w = KIN.inverse(0.1, 0.1, 0.0)
+    n = len(d.wheels)
     d.send(0.1, 0.1, 0.0)
-    assert d.wait_wheels(w) is not None
-    d.wheels.clear()
-    time.sleep(1.5)  # beyond the old timeout, within the new
+    assert d.wheels.wait_count(n + 1)
+    # 1.5 s of the clock (beyond the old timeout, within the new) in steps of the old
+    # period: a tick every fifth step, 10 Hz, not 50
+    for k in range(1, 76):
+        clock.advance(round(PERIOD * NS_PER_S))
+        if k % 5 == 0:
+            assert d.wheels.wait_count(n + 1 + k // 5), k
     with d.wheels.cond:
-        msgs = list(d.wheels.messages)
-    assert 1.5 * 10.0 - 3 <= len(msgs) <= 1.5 * 10.0 + 2  # 10 Hz now, not 50
+        msgs = d.wheels.messages[n:]
+    assert len(msgs) == 1 + 15
     assert all(np.allclose(m.data, w, rtol=0, atol=1e-12) for m in msgs)

@@ -105,34 +105,26 @@ def test_second_ctrl_c_exits_quietly(driver):
     assert 'Traceback' not in d.proc.output(), d.proc.output()
 
 
-def test_timeout_zero_whatever_the_command_rate(driver):
+def test_timeout_zero_whatever_the_command_rate(clocked):
     """
     command_rate 1 Hz: the zero comes at cmd_vel_timeout, not at the next tick (up to 1 s).
 
-    Both the command's wheel_commands and the zero travel the same way to this process, so
-    the time between their arrivals is the driver's (its deadline timer: the timeout
-    + 20 ms at most, the issue's bound) plus the difference of two deliveries on a loaded
-    machine; the guard allows a quarter of the tick period for that (a guard, not the
-    measure: test_command shows the zero at the deadline to the nanosecond).
+    The test's clock moves in tenths of the timeout: nothing until the deadline, the zero
+    with the clock at it (without the deadline timer it came with the tick at 1 s).
     """
-    timeout = D['cmd_vel_timeout']
-    d = driver(command_rate=1.0)
+    timeout_ns = round(D['cmd_vel_timeout'] * NS_PER_S)
+    d, clock = clocked(command_rate=1.0)
     w = KIN.wheel_speeds(0.2, 0.0, 0.0)
-    d.wheels.clear()  # the zeros streamed before any command
+    n = len(d.wheels)
     d.send(0.2, 0.0, 0.0)
-    m = d.wait_wheels(w)  # the command's own, published on arrival
-    assert m is not None
+    assert d.wheels.wait_count(n + 1)
+    for _ in range(10):
+        clock.advance(timeout_ns // 10)
+    assert d.wheels.wait_count(n + 2)
     with d.wheels.cond:
-        i = d.wheels.messages.index(m)
-    # the first zero after it (a tick's zero may have come just before the command)
-    assert wait_until(lambda: any(not any(x.data) for x in d.wheels.messages[i:]), 3.0)
-    with d.wheels.cond:
-        j = next(k for k in range(i, len(d.wheels.messages))
-                 if not any(d.wheels.messages[k].data))
-        took = d.wheels.times[j] - d.wheels.times[i]
-    # without the deadline timer the zero came with the first tick after the timeout:
-    # anywhere up to a period (1 s) late
-    assert timeout - 0.25 <= took <= timeout + 0.02 + 0.25, took
+        msgs = d.wheels.messages[n:]
+    assert len(msgs) == 2, [list(m.data) for m in msgs]
+    assert np.allclose(msgs[0].data, w, rtol=0, atol=1e-12) and not any(msgs[1].data)
 
 
 # A clock that stops ------------------------------------------------------------------------
