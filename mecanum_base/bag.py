@@ -148,7 +148,6 @@ class BagWriter:
     def metadata(self):
         """Return rosbag2's metadata of the file as written so far (metadata.yaml's content)."""
         import yaml
-        qos = yaml.safe_load(_QOS)
         start = self.first_ns or 0
         duration = (self.last_ns - start) if self.last_ns is not None else 0
         name = os.path.basename(self.path)
@@ -160,7 +159,7 @@ class BagWriter:
             'topics_with_message_count': [
                 {'topic_metadata': {'name': topic, 'type': msg_type,
                                     'serialization_format': 'cdr',
-                                    'offered_qos_profiles': qos,
+                                    'offered_qos_profiles': yaml.safe_load(_QOS),  # no alias
                                     'type_description_hash': ''},
                  'message_count': n}
                 for topic, (msg_type, n) in self._topics.items()],

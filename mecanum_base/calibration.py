@@ -19,6 +19,16 @@ ticks enter once per window end, not once per sample.
 Identifiability: with G's first entry 1, the factors are determined once the run holds
 forward, sideways and rotating motion (the three pointwise products of J+'s rows are
 independent, so only S = I fits all three); a run without one of them is refused.
+
+Slip is not a kinematic parameter. A window in which the wheels slip (the driver's slip
+residual, kinematics.slip: the null-mode part (1, 1, -1, -1) of the rim speeds, beyond
+SLIP_FRACTION of the wheels' rms speed plus SLIP_FLOOR in one of its intervals) is left out
+of the fit and counted (Fit.slipping); the slip residual is taken with a fit's factors,
+so a miscalibrated base's own null-mode part (a percent of the speed per percent of radius
+error) is fitted away, not mistaken for slip, and the fit is repeated until the windows left
+out do not change. A fit whose residual does not fall to EXPLAINED of what it started from
+(nor below RESIDUAL_FLOOR) is not explained by the kinematics (Fit.explained is False): the
+odometry errors of the run are something the factors cannot represent.
 """
 
 from dataclasses import dataclass
@@ -39,6 +49,17 @@ MIN_TRAVEL = 0.1           # m of forward and of sideways travel, summed over wi
 MIN_ROTATION = 0.5         # rad of rotation, summed over windows
 MAX_CONDITION = 1e8        # of the fit's Jacobian: beyond it the factors are not determined
 GAP_FACTOR = 3.0           # an interval this many times the median one is a gap (Run)
+# A roller that slides puts tens of percent of the wheel speed into the null mode; rolling
+# wheels with the fitted factors leave the ESC loops' transients there, 1-2 % in the
+# roller_contact model: an interval beyond 3 % of the window's rms wheel speed (plus 0.02
+# rad/s, a standing base's noise) is slip.
+SLIP_FRACTION = 0.03
+SLIP_FLOOR = 0.02          # rad/s
+# A calibration error is a model error the factors represent: fitted, the residual falls to
+# the noise (to 1e-12 on an exact run, tenfold and more on the sim's wheels 3 % off). One
+# that does not fall to half is not a calibration error (slip, a wrong reference).
+EXPLAINED = 0.5
+RESIDUAL_FLOOR = 1e-4      # m rms: below it a run is explained whatever it started from
 
 
 class CalibrationError(ValueError):
@@ -57,6 +78,12 @@ class Fit:
     windows: int
     iterations: int
     covariance_unit: np.ndarray  # (J^T J)^-1 at the fit: factor covariance per unit residual
+    slipping: int = 0          # windows left out: the wheels slipped in them
+
+    @property
+    def explained(self):
+        """Whether the factors explain the run: the residual fell to EXPLAINED (or the floor)."""
+        return self.rms_after <= max(EXPLAINED * self.rms_before, RESIDUAL_FLOOR)
 
     @property
     def factors(self):
@@ -132,7 +159,7 @@ class Run:
     Refuses (CalibrationError) a run that cannot determine the factors.
     """
 
-    def __init__(self, t_ns, positions, ref_t_ns, ref_poses, window=0.5):
+    def __init__(self, t_ns, positions, ref_t_ns, ref_poses, window=0.5, velocities=None):
         t = np.asarray(t_ns, dtype=np.int64).reshape(-1)
         q = np.asarray(positions, dtype=float).reshape(-1, 4) if len(t) else np.zeros((0, 4))
         if len(t) < 2:
@@ -142,12 +169,16 @@ class Run:
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(np.asarray(ref_poses, float)))):
             raise CalibrationError('the recording holds NaN or infinite wheel or reference '
                                    'values')
+        w = None if velocities is None else np.asarray(velocities, dtype=float).reshape(-1, 4)
+        if w is not None and (len(w) != len(t) or not np.all(np.isfinite(w))):
+            w = None  # speeds only where every sample has them, finite: else from positions
         order = np.argsort(t, kind='stable')
         t, q = t[order], q[order]
         keep = np.concatenate(([True], np.diff(t) > 0))
         t, q = t[keep], q[keep]
         ref, inside = interpolate_poses(t, ref_t_ns, ref_poses)
         t, q, ref = t[inside], q[inside], ref[inside]
+        self.w = None if w is None else w[order][keep][inside]
         duration = (t[-1] - t[0]) * 1e-9 if len(t) > 1 else 0.0
         if duration < MIN_DURATION:
             raise CalibrationError(
@@ -177,21 +208,57 @@ class Run:
                 a = i
         self.t_ns, self.q, self.ref, self.windows = t, q, ref, windows
         self.gaps = int(np.count_nonzero(dt > gap))
+        self.window = window
         self.targets = np.array([relative_pose(ref[a], ref[b]) for a, b in windows]).reshape(
             -1, 3)
+        self._check('')
+
+    def _check(self, why):
+        """Refuse windows that cannot determine the factors; why: what left some out."""
         travel = np.sum(np.abs(self.targets), axis=0)
         if len(self.targets) < MIN_WINDOWS:
-            raise CalibrationError('too short: %d windows of %.2f s, the fit needs %d'
-                                   % (len(self.targets), window, MIN_WINDOWS))
+            raise CalibrationError('too short: %d windows of %.2f s%s, the fit needs %d'
+                                   % (len(self.targets), self.window, why, MIN_WINDOWS))
         if travel[2] < MIN_ROTATION:
             raise CalibrationError(
-                'no rotation: the reference turned %.3f rad in all, the fit needs %.1f rad '
-                'to determine rotation_scale' % (travel[2], MIN_ROTATION))
+                'no rotation: the reference turned %.3f rad in all%s, the fit needs %.1f rad '
+                'to determine rotation_scale' % (travel[2], why, MIN_ROTATION))
         for axis, name in ((0, 'forward'), (1, 'sideways')):
             if travel[axis] < MIN_TRAVEL:
                 raise CalibrationError(
-                    'no %s motion: %.3f m in all, the fit needs %.1f m' % (
-                        name, travel[axis], MIN_TRAVEL))
+                    'no %s motion: %.3f m in all%s, the fit needs %.1f m' % (
+                        name, travel[axis], why, MIN_TRAVEL))
+
+    def slipping(self, kinematics):
+        """
+        Mark the windows in which the wheels slip, with these kinematics (boolean per window).
+
+        The slip residual of the wheel speeds against SLIP_FRACTION of the window's rms speed
+        plus SLIP_FLOOR: of each sample's own speeds where the run has them (the largest in
+        the window), else of the window's mean speeds from its positions (one encoder count
+        over a window is a speed of milliradians per second, over one interval it is not).
+        """
+        out = []
+        for a, b in self.windows:
+            if self.w is not None:
+                speeds = self.w[a + 1:b + 1]
+            else:
+                mean = (self.q[b] - self.q[a]) / ((self.t_ns[b] - self.t_ns[a]) * 1e-9)
+                speeds = mean.reshape(1, 4)
+            slip = max(abs(kinematics.slip(v)) for v in speeds)
+            limit = SLIP_FRACTION * math.sqrt(float(np.mean(speeds * speeds))) + SLIP_FLOOR
+            out.append(slip > limit)
+        return np.array(out, dtype=bool)
+
+    def without(self, left_out, why):
+        """Return this run without the windows marked left_out (refused as a Run would be)."""
+        run = object.__new__(Run)
+        run.__dict__.update(self.__dict__)
+        keep = ~np.asarray(left_out, dtype=bool)
+        run.windows = [w for w, k in zip(self.windows, keep) if k]
+        run.targets = self.targets[keep]
+        run._check(why)
+        return run
 
     def window_increments(self, a, b):
         """Wheel increments (n x 4) of the intervals from sample a to sample b."""
@@ -215,15 +282,36 @@ def _kinematics(geometry, p):
 
 
 def fit(run, wheel_radius, half_track_width, half_wheelbase,
-        start=(1.0, 1.0, 1.0, 1.0, 1.0, 1.0), max_iterations=30):
+        start=(1.0, 1.0, 1.0, 1.0, 1.0, 1.0), max_iterations=30, max_rounds=5):
     """
-    Fit the six factors to a Run by Gauss-Newton; returns a Fit.
+    Fit the six factors to a Run, leaving out the windows in which the wheels slip; a Fit.
 
-    start: the factors to start from and to report `rms_before` with (the driver's).
+    start: the factors to start from and to report `rms_before` with (the driver's). The
+    first fit takes every window; slip is then judged with its kinematics, the slipping
+    windows left out and the fit repeated, until they stay the same (at most max_rounds
+    fits). Refused (CalibrationError) when what is left does not determine the factors.
+    """
+    geometry = (wheel_radius, half_track_width, half_wheelbase)
+    left_out = np.zeros(len(run.windows), dtype=bool)  # the first fit takes every window
+    for _ in range(max_rounds):
+        kept = run.without(left_out, ', the wheels slipping in %d of %d' % (
+            np.count_nonzero(left_out), len(run.windows))) if left_out.any() else run
+        result = _gauss_newton(kept, geometry, start, max_iterations)
+        again = run.slipping(_kinematics(geometry, result.factors))
+        if np.array_equal(again, left_out):
+            break
+        left_out = again
+    result.slipping = int(np.count_nonzero(left_out))
+    return result
+
+
+def _gauss_newton(run, geometry, start, max_iterations):
+    """
+    Fit the six factors to the run's windows by Gauss-Newton; returns a Fit.
+
     The Jacobian is by central differences of the driver's own odometry; the iteration
     stops when a step changes no factor by more than 1e-13.
     """
-    geometry = (wheel_radius, half_track_width, half_wheelbase)
     p = np.array(start, dtype=float)
     r = run.residuals(_kinematics(geometry, p))
     rms_before = math.sqrt(np.mean(r * r))

@@ -9,6 +9,7 @@ the fit from the run's recording is the live fit to round-off.
 """
 
 import os
+import re
 import signal
 import subprocess
 import time
@@ -22,7 +23,7 @@ from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
-from test_calibration import make_run, ROUTINE, TRUE
+from test_calibration import make_run, R, ROUTINE, TRUE
 import yaml
 
 CALIBRATE = os.path.join(LIB_DIR, 'mecanum_calibrate')
@@ -38,14 +39,15 @@ def calibrate(*args, timeout=120):
 
 
 def write_bag(path, run, joints=JOINTS, reference='/r/ground_truth', ref_type=Odometry,
-              routine=ROUTINE):
-    """Write a recording of a synthetic run, as ros2 bag record would."""
+              routine=ROUTINE, ns='/r', writer=None):
+    """Write a recording of a synthetic run, as ros2 bag record would (into writer: more)."""
     t, q, rt, ref = run
-    writer = bag.BagWriter(str(path))
+    own = writer is None
+    writer = bag.BagWriter(str(path)) if own else writer
     for ti, qi in zip(t, q):
         js = JointState(name=list(joints), position=[float(v) for v in qi])
         js.header.stamp.sec, js.header.stamp.nanosec = divmod(int(ti), 1_000_000_000)
-        writer.write_ros('/r/wheel_states', js, int(ti))
+        writer.write_ros(ns + '/wheel_states', js, int(ti))
     for ti, (x, y, yaw) in zip(rt, ref) if reference else ():
         msg = ref_type()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(ti), 1_000_000_000)
@@ -57,9 +59,10 @@ def write_bag(path, run, joints=JOINTS, reference='/r/ground_truth', ref_type=Od
     for _, seconds, twist in routine:
         cmd = Twist()
         cmd.linear.x, cmd.linear.y, cmd.angular.z = twist
-        writer.write_ros('/r/cmd_vel', cmd, start)
+        writer.write_ros(ns + '/cmd_vel', cmd, start)
         start += int(seconds * 1e9)
-    writer.close()
+    if own:
+        writer.close()
     return str(path)
 
 
@@ -272,9 +275,15 @@ def test_demo_records_every_topic_and_the_calibrator_reads_it(tmp_path, namespac
 @needs_sim
 def test_live_with_a_pose_stamped_reference_and_remapped_topics(
         tmp_path, launch, test_node, namespace):
-    """Motion capture's PoseStamped (type from the graph); the calibrator elsewhere, remapped."""
-    launch('mecanum_sim', namespace=namespace, params=SIM)
-    launch('mecanum_driver', namespace=namespace, params=DRIVER)
+    """
+    Motion capture's PoseStamped (type from the graph); the calibrator elsewhere, remapped.
+
+    The base has its own wheel radius and joint names, which only the running driver tells
+    (no --params-file): the calibration takes them from it.
+    """
+    own = {'wheel_radius': 0.04, 'wheel_joint_names': ['fr', 'fl', 'rl', 'rr']}
+    launch('mecanum_sim', namespace=namespace, params=dict(SIM, **own))
+    launch('mecanum_driver', namespace=namespace, params=dict(DRIVER, **own))
     mocap = test_node.publisher(PoseStamped, namespace + '/mocap/base_pose', depth=100)
 
     def relay(msg):
@@ -291,5 +300,91 @@ def test_live_with_a_pose_stamped_reference_and_remapped_topics(
         '-r', 'cmd_vel:=%s/cmd_vel' % namespace, '-r', 'wheel_states:=%s/wheel_states' % namespace,
         '-p', 'use_sim_time:=true', timeout=300)
     assert code == 0, text
+    assert 'wheel_radius 0.04 m' in text and 'joints fr, fl, rl, rr' in text, text
     # as the end-to-end test: the true radii to the integration bound
     np.testing.assert_allclose(_factors(out)[:4], SIM['actual_wheel_radius_scale'], atol=1e-4)
+
+
+# Runs, namespaces, geometry and what a fit must explain ----------------------------------
+
+def test_ns_picks_one_run_from_a_bag_of_several(tmp_path):
+    path = str(tmp_path / 'two.mcap')
+    writer = bag.BagWriter(path)
+    write_bag(path, make_run(true=([1.0] * 4, 1.0, 1.0)), reference='/run1/ground_truth',
+              ns='/run1', writer=writer)
+    write_bag(path, make_run(), reference='/run2/ground_truth', ns='/run2', writer=writer)
+    writer.close()
+    code, text = calibrate('--bag', path)
+    assert code == 1 and 'several topics match' in text and '--ns' in text, text
+    for args in (['--ns', '/run2'], ['--reference', '/run2/ground_truth']):
+        out = tmp_path / ('f%d.yaml' % len(args[1]))
+        code, text = calibrate('--bag', path, '--output', out, *args)
+        assert code == 0, text
+        assert 'wheel_states /run2/wheel_states, reference /run2/ground_truth' in text, text
+        np.testing.assert_allclose(_factors(out), TRUE[0] + [TRUE[1], TRUE[2]], atol=1e-9)
+    code, text = calibrate('--bag', path, '--ns', '/run3')
+    assert code == 1 and 'no reference' in text, text
+
+
+def test_a_fit_that_does_not_explain_the_run_writes_nothing_unless_forced(tmp_path):
+    t, q, rt, ref = make_run(true=([1.0] * 4, 1.0, 1.0))
+    walk = np.cumsum(np.random.default_rng(4).normal(0.0, 4e-4, size=(len(ref), 3)), axis=0)
+    path = write_bag(tmp_path / 'walk.mcap', (t, q, rt, ref + walk))
+    out = tmp_path / 'out.yaml'
+    code, text = calibrate('--bag', path, '--output', out)
+    assert code == 1 and 'does not explain the run' in text and '--force' in text, text
+    assert not out.exists()
+    code, text = calibrate('--bag', path, '--output', out, '--force')
+    assert code == 0 and 'written anyway' in text and out.exists(), text
+
+
+def test_the_params_file_counts_only_the_drivers_sections(tmp_path):
+    from mecanum_base.calibrate_fit import load_overrides, section_matches
+    for key, node, yes in (('/**', '/a/mecanum_driver', True),
+                           ('mecanum_driver', '/mecanum_driver', True),
+                           ('/a/mecanum_driver', '/a/mecanum_driver', True),
+                           ('/a/*', '/a/mecanum_driver', True),
+                           ('/**/mecanum_driver', '/a/b/mecanum_driver', True),
+                           ('/**/mecanum_driver', '/mecanum_driver', True),
+                           ('mecanum_sim', '/mecanum_driver', False),
+                           ('/b/mecanum_driver', '/a/mecanum_driver', False)):
+        assert section_matches(key, node) is yes, (key, node)
+    f = tmp_path / 'p.yaml'
+    f.write_text('/**:\n  ros__parameters:\n    half_wheelbase: 0.2\n'
+                 '/robot1/mecanum_sim:\n  ros__parameters:\n    wheel_radius: 0.1\n'
+                 '/robot1/mecanum_driver:\n  ros__parameters:\n    wheel_radius: 0.04\n'
+                 '    mass: 3.0\n')
+    assert load_overrides([str(f)], '/robot1/mecanum_driver') == {
+        'half_wheelbase': 0.2, 'wheel_radius': 0.04}
+    assert load_overrides([str(f)], '/robot2/mecanum_driver') == {'half_wheelbase': 0.2}
+    # offline, the run's driver: its section of the file is the geometry
+    path = write_bag(tmp_path / 'r.mcap', make_run(), ns='/robot1',
+                     reference='/robot1/ground_truth')
+    code, text = calibrate('--bag', path, '--params-file', f)
+    assert 'geometry of /robot1/mecanum_driver: wheel_radius 0.04 m, half_track_width 0.2 m, ' \
+        'half_wheelbase 0.2 m' in text, text
+    if code == 0:  # the run was made with r 0.05: the radii come out 0.05/0.04 of the truth
+        found = np.array(re.search(r'wheel_radius_scale: \[([^\]]*)\]', text).group(1).split(
+            ', '), dtype=float)
+        np.testing.assert_allclose(found, np.multiply(TRUE[0], R / 0.04), rtol=1e-3)
+
+
+def test_the_demo_slippery_run_gives_no_worse_segment_or_a_clear_refusal(tmp_path, namespace):
+    """The demo's run (b) (roller_contact, mu 0.3, no limits): slip is not a calibration."""
+    record, out = tmp_path / 'b.mcap', tmp_path / 'b.yaml'
+    demo = subprocess.run([os.path.join(LIB_DIR, 'mecanum_demo'), '--namespace', namespace,
+                           '--speed', '5', '--dynamics', 'roller_contact', '--friction', '0.3',
+                           '--record', str(record)],
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                          env=ros_env(), stdin=subprocess.DEVNULL, timeout=180)
+    assert demo.returncode == 0 and 'recorded' in demo.stdout, demo.stdout
+    code, text = calibrate('--bag', record, '--output', out)
+    if code != 0:  # a clear refusal: one line, why, no file
+        assert 'mecanum_calibrate: error:' in text and 'Traceback' not in text, text
+        assert ('slipping' in text or 'does not explain' in text or 'worse' in text), text
+        assert not out.exists()
+        return
+    rows = [line.split('|') for line in text.splitlines() if line.count('|') == 2][1:]
+    for name, before, after in rows:
+        mm_before, mm_after = float(before.split()[0]), float(after.split()[0])
+        assert mm_after <= mm_before + 0.1, (name, text)  # WORSE: 0.1 mm

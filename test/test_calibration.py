@@ -232,3 +232,75 @@ def test_windows_do_not_span_gaps_in_the_wheel_data():
     result = fit(run, R, A, B)
     np.testing.assert_allclose(result.factors, TRUE[0] + [TRUE[1], TRUE[2]], rtol=0,
                                atol=1e-10)
+
+
+# Slip, and what the kinematics cannot explain -------------------------------------------
+
+def speeds_of(t, q):
+    """Give the wheel speeds of a run as the feedback does: each interval's, at its end."""
+    w = np.diff(q, axis=0) / (np.diff(t)[:, None] * 1e-9)
+    return np.vstack([w[:1], w])
+
+
+def test_windows_where_the_wheels_slip_are_left_out_and_counted():
+    """Slide at the start of two segments: the wheels spin on, the reference does not move."""
+    t, q, rt, ref = make_run()
+    w = speeds_of(t, q)
+    slid = np.zeros(len(t), bool)
+    for start_s in (6.0, 12.0):  # the first sideways and rotation segments' starts
+        slid |= (t >= start_s * 1e9) & (t < (start_s + 0.2) * 1e9)
+    # the sliding wheels turn 40 % faster in the null mode (1, 1, -1, -1), not moving the body
+    null = np.array([1.0, 1.0, -1.0, -1.0])
+    extra = np.where(slid[:, None], 0.4 * np.abs(w).max() * null, 0.0)
+    q = q + np.cumsum(extra / RATE, axis=0)
+    w = w + extra
+    run = Run(t, q, rt, ref, velocities=w)
+    result = fit(run, R, A, B)
+    assert result.slipping >= 2
+    np.testing.assert_allclose(result.factors, TRUE[0] + [TRUE[1], TRUE[2]], rtol=0,
+                               atol=1e-10)
+    assert result.explained
+    # the same run without its speeds: judged from the windows' positions, the same
+    result = fit(Run(t, q, rt, ref), R, A, B)
+    assert result.slipping >= 2 and result.explained
+
+
+def test_a_run_the_kinematics_cannot_explain_is_reported_so():
+    """A reference that lags the wheels by a random walk: no factors fit it, none are right."""
+    t, q, rt, ref = make_run(true=([1.0] * 4, 1.0, 1.0))
+    rng = np.random.default_rng(4)
+    walk = np.cumsum(rng.normal(0.0, 4e-4, size=(len(ref), 3)), axis=0)
+    result = fit(Run(t, q, rt, ref + walk), R, A, B)
+    assert result.slipping == 0
+    assert not result.explained, (result.rms_before, result.rms_after)
+    assert result.rms_after > calibration.RESIDUAL_FLOOR
+
+
+def test_slip_with_the_fitted_factors_not_the_starting_ones():
+    """A base 3 % off on its radii puts its own part in the null mode: that is not slip."""
+    run = Run(*make_run(), velocities=speeds_of(*make_run()[:2]))
+    start = run.slipping(MecanumKinematics(R, A, B))
+    result = fit(run, R, A, B)
+    assert result.slipping == 0  # however many the nominal kinematics would have called slip
+    assert start.dtype == bool and len(start) == len(run.windows)
+
+
+# The live routine, with the time passed in ------------------------------------------------
+
+def test_the_routine_steps_by_the_time_given_and_cuts_segments_on_the_wheels_timeline():
+    from mecanum_base.calibration_routine import Routine, routine
+    steps = routine(0.2, 0.5, 0.4, math.pi, pause=1.0)
+    assert [s[0] for s in steps[:4]] == ['stop', 'straight', 'stop', 'straight']
+    r = Routine(steps)
+    s = 1_000_000_000
+    assert r.twist(5 * s, 100) == (0.0, 0.0, 0.0)  # the first pause, from the first call
+    assert r.twist(6 * s - 1, 101) == (0.0, 0.0, 0.0)
+    assert r.twist(6 * s, 102) == (0.2, 0.0, 0.0)  # 1 s later: straight, 2 s of it
+    assert r.twist(8 * s + 1, 103) == (0.0, 0.0, 0.0)
+    assert r.segments() == [('straight', 102, 103)]
+    end = 5 * s + round(r.seconds * s)
+    assert r.twist(end - 1, 104) is not None and not r.done
+    assert r.twist(end, 105) is None and r.done
+    names = [n for n, _, _ in r.segments()]
+    assert names == [n for n, _, _ in steps if n != 'stop']
+    assert r.twist(end + s, 106) is None  # done stays done
