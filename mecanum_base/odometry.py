@@ -1,8 +1,9 @@
 """
 Planar pose integration on SE(2), exact for a constant body twist. Pure Python.
 
-The one odometry integrator: feedback.FeedbackPath (wheel feedback) and command.CommandPath
-(open loop) both integrate into an Odometry.
+The one odometry integrator: feedback.FeedbackPath integrates its Odometry from wheel
+feedback, or in open loop from the twists command.CommandPath commanded (handed on by the
+node); it is the pose's one writer.
 
 Frames: ROS. The pose (x, y, yaw) is that of base_link in odom; a displacement
 (dx, dy, dyaw) is in base_link at the start of the interval.
