@@ -212,10 +212,11 @@ class FeedbackPath:
         by the same within feedback_timeout, is the feed's clock being ahead of ours (a
         robot computer's clock set wrong): its offset is followed from then on (the sample
         is taken; its stamps are kept, never stamped back). A sample in step with our clock
-        taken again ends the offset.
+        taken again ends the offset. A clock at 0 (sim time before the first /clock) has not
+        started: nothing is ahead of it.
         """
         timeout = self.feedback_timeout_ns
-        if lead - self.clock_offset_ns <= timeout:
+        if lead - self.clock_offset_ns <= timeout or t == lead:  # (t == lead: at 0)
             self._ahead = None
             return None
         first = self._ahead

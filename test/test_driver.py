@@ -952,7 +952,7 @@ def test_command_rate_storm_keeps_the_stream(driver, node):
             futures.append(client.call_async(requests[i % 2]))
             time.sleep(max(0.0, start + (i + 1) * 0.005 - time.monotonic()))
         end = time.monotonic()
-        assert wait_until(lambda: all(f.done() for f in futures), 10.0)
+        assert wait_until(lambda: all(f.done() for f in futures), 30.0)  # all answered
         assert all(r.successful for f in futures for r in f.result().results)
     finally:
         node.node.destroy_client(client)

@@ -449,6 +449,15 @@ def test_a_feed_whose_clock_is_ahead_is_followed():
     assert f.clock_offset_ns == 0 and f.time_resets == 1
 
 
+def test_nothing_is_ahead_of_a_clock_that_has_not_started():
+    """Our clock at 0 (sim time before the first /clock): samples are taken as they come."""
+    w = KIN.inverse(*TWIST)
+    f = make()
+    for i in range(5):
+        assert f.update(sample(T0 + i * 10 * MS, w * (i * 0.01), w), 0) is None
+    assert f.clock_offset_ns == 0 and f.newest_ns == T0 + 40 * MS
+
+
 def test_samples_ahead_that_disagree_are_each_dropped():
     """Stamps ahead by different amounts (garbage, not a clock): none is followed."""
     w = KIN.inverse(*TWIST)
