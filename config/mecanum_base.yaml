@@ -51,3 +51,4 @@
     rolling_resistance: 0.01  # rolling resistance across each roller, as a fraction of its normal load (rigid_body, roller_contact)
     center_of_mass: [0.0, 0.0, 0.1]  # centre of mass [x, y in base_link, z height above the floor] [m] (rigid_body, roller_contact)
     actual_wheel_radius_scale: [1.0, 1.0, 1.0, 1.0]  # true radius of each wheel over wheel_radius, wheel order; seen by the sim only
+    actual_roller_angle: [45.0]  # the rollers' effective angle at the floor, degrees from the wheel's axle, one for all wheels or four (wheel order); seen by the sim only (rigid_body, roller_contact)

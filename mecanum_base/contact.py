@@ -66,99 +66,213 @@ G = J of eq. 4-7). Then step 3 is v+ = v + M_v^-1 (Mb (v_rot - v) + h E^T Q), M_
 
 import itertools
 import math
+from typing import NamedTuple, Tuple
 
 import numpy as np
 
 GRAVITY = 9.80665  # standard gravity [m/s^2]
-# Below this roller rolling speed [m/s] rolling resistance grows linearly from zero instead
-# of switching sign (a base at rest does not chatter); at least 2 c_rr g h, the speed one
-# step of full resistance takes out of a wheel's load share, so the explicit step is stable.
-ROLLING_SPEED = 1e-3
 SQRT1_2 = math.sqrt(0.5)
+ROLLER_ANGLE = 45.0  # the paper's rollers [deg from the wheel's axle]
+
+
+def roller_axes(actual_roller_angle):
+    """
+    Return s_i (4 x 2): the rollers' axes at the floor, angle alpha_i from the wheel's axle.
+
+    s_1 = s_3 = (sin a, cos a), s_2 = s_4 = (sin a, -cos a): at 45 deg (1, +-1)/sqrt2, J(alpha)
+    of the paper; one angle for all four wheels or one each.
+    """
+    alpha = np.broadcast_to(np.asarray(actual_roller_angle, dtype=float).reshape(-1), (4,))
+    sx = np.where(alpha == ROLLER_ANGLE, SQRT1_2, np.sin(np.radians(alpha)))
+    sy = np.where(alpha == ROLLER_ANGLE, SQRT1_2, np.cos(np.radians(alpha)))
+    return np.column_stack([sx, sy * np.array([1.0, -1.0, 1.0, -1.0])])
+
+
+# Largest condition number (Jacobi-scaled) of the reduced inertia M_v that the step keeps
+# accurate in double precision; beyond it params refuses the parameters (a body of almost
+# no inertia about its centre of mass on heavy wheels, far from them).
+MAX_CONDITION = 1e6
+
+
+def reduced_inertia_condition(mass, inertia_z, wheel_inertia, wheel_radius, half_track_width,
+                              half_wheelbase, center_of_mass, actual_wheel_radius_scale,
+                              actual_roller_angle):
+    """
+    Return the larger Jacobi-scaled condition number of M_v and of A_W.
+
+    M_v = diag(m, m, Iz) + Iw G^T G is the body's inertia on sigma = 0 (the rolling
+    constraint, w = G v), which the fast paths solve against; A_W = W^T Mg^-1 W the
+    Delassus matrix of the four contacts, which the general step's solve inverts.
+    """
+    a, b = float(half_track_width), float(half_wheelbase)
+    cx, cy = float(center_of_mass[0]), float(center_of_mass[1])
+    s = roller_axes(actual_roller_angle)
+    d = np.array([[b, -a], [b, a], [-b, a], [-b, -a]]) - (cx, cy)
+    radii = float(wheel_radius) * np.asarray(actual_wheel_radius_scale, dtype=float)
+    W_body = np.column_stack([s[:, 0], s[:, 1], -s[:, 0] * d[:, 1] + s[:, 1] * d[:, 0]])
+    G = W_body / (radii * s[:, 0])[:, None]
+    M_v = np.diag([mass, mass, inertia_z]) + wheel_inertia * G.T @ G
+    A_W = (W_body / [mass, mass, inertia_z]) @ W_body.T + np.diag(
+        (radii * s[:, 0]) ** 2 / wheel_inertia)
+    out = 0.0
+    for M in (M_v, A_W):
+        scale = 1.0 / np.sqrt(np.diag(M))
+        out = max(out, float(np.linalg.cond(M * scale[:, None] * scale[None, :])))
+    return out
 
 
 class BoxSolver:
     """
-    Minimize 1/2 L^T A L + b^T L over |L_i| <= cap_i, for one symmetric positive definite A.
+    Minimize 1/2 |y* + J L|^2 over |L_i| <= cap_i: the contact impulses L of one step.
 
-    The KKT conditions with the gradient g = A L + b (in contact.py the post-step slip
-    speeds): g_i = 0 where L_i is inside its bound, g_i <= 0 at +cap_i, g_i >= 0 at -cap_i.
+    In contact.py y = Mt^(1/2) nu (Mt the step's mass matrix), J = Mt^(-1/2) (the contact
+    directions) and y* the velocity before the impulses; y+ = y* + J L. It is the box QP
+    min 1/2 L^T A L + b^T L with A = J^T J (the Delassus matrix) and b = J^T y*, whose KKT
+    conditions with the gradient g = J^T y+ (the post-step contact speeds) are: g_i = 0
+    where L_i is inside its bound, g_i <= 0 at +cap_i, g_i >= 0 at -cap_i.
+
     An active-set iteration (clamp the free unknown furthest beyond its bound; release a
-    clamped one whose gradient pulls it inside) and, should it cycle, all 3^n patterns: the
-    problem is strictly convex, so exactly one pattern meets the conditions. The inverse of
-    A on every set of free unknowns is computed once (A is constant in base_link), and the
-    iteration runs on Python floats: for n = 4 that is faster than numpy's calls.
+    clamped one whose gradient pulls it inside) and, should it cycle, every pattern of free
+    and clamped unknowns: the problem is convex, so a pattern that meets the conditions is a
+    minimum, and one does. For a pattern, y+ is the orthogonal projection of y* + J_c L_c
+    (the clamped impulses) off the span of the free columns J_f: the kinetic energy can only
+    fall, however ill-conditioned J_f is. Where the free columns are dependent (contact.py's
+    rolling resistance: a wheel pair's sideways squeeze moves nothing) L is not unique but
+    y+ is; the free L_f is the least-norm one, and if it has an unknown beyond its bound,
+    moving along the null space until one reaches it gives another solution with that
+    unknown clamped, which the iteration finds. The columns are scaled to unit length and
+    each free set's projector and pseudoinverse (SVD) computed once (J is constant in
+    base_link). An infinite cap is no bound.
     """
 
-    def __init__(self, A, max_iter=20):
-        A = np.asarray(A, dtype=float)
-        self.n, self.max_iter = len(A), max_iter
-        self.A = A.tolist()
-        self.scale = float(np.max(np.abs(A)))
-        self.inv = {}
-        for free in itertools.product((False, True), repeat=self.n):
-            idx = [i for i in range(self.n) if free[i]]
-            if idx:
-                self.inv[free] = (idx, np.linalg.inv(A[np.ix_(idx, idx)]).tolist())
+    RANK_TOL = 1e-13  # singular values below this (of unit columns) are dependence
 
-    def _solve(self, state, b, cap):
-        """L with the clamped unknowns at their bounds and the free ones solved for."""
-        n, A = self.n, self.A
-        lam = [state[i] * cap[i] for i in range(n)]
-        free = tuple(s == 0 for s in state)
-        if any(free):
-            idx, inv = self.inv[free]
-            rhs = [-(b[i] + sum(A[i][j] * lam[j] for j in range(n) if not free[j]))
-                   for i in idx]
-            for row, i in zip(inv, idx):
-                lam[i] = sum(x * y for x, y in zip(row, rhs))
-        return lam
+    def __init__(self, J, max_iter=None):
+        J = np.asarray(J, dtype=float)
+        n = self.n = J.shape[1]
+        self.max_iter = 4 * n + 8 if max_iter is None else max_iter
+        self.d = np.linalg.norm(J, axis=0)
+        self.J = J / self.d
+        self.sets = {}
+        for free in itertools.product((False, True), repeat=n):
+            idx, fixed = np.flatnonzero(free), np.flatnonzero(~np.array(free))
+            if len(idx):
+                U, sv, Vt = np.linalg.svd(self.J[:, idx], full_matrices=False)
+                keep = sv > self.RANK_TOL * sv[0]
+                Q = U[:, keep]
+                pinv = (Vt[keep].T / sv[keep]) @ Q.T
+                self.sets[free] = (idx, fixed, Q, pinv, self.J[:, fixed])
 
-    def _kkt(self, state, lam, b, cap, tol):
-        """Whether (state, lam) meets the conditions, and the gradient."""
-        g = [sum(a * x for a, x in zip(row, lam)) + bi for row, bi in zip(self.A, b)]
-        for i in range(self.n):
-            if state[i] == 0 and abs(lam[i]) > cap[i] + tol or \
-                    state[i] * g[i] > tol:  # at +cap g must be <= 0, at -cap >= 0
-                return False, g
-        return True, g
+    def _solve(self, state, y_star, cap):
+        """(L, y+) with the clamped unknowns at their bounds and the free ones solved for."""
+        lam = state * cap
+        free = tuple((state == 0).tolist())
+        if not any(free):
+            return lam, y_star + self.J @ lam
+        idx, fixed, Q, pinv, J_c = self.sets[free]
+        y = y_star + J_c @ lam[fixed]
+        lam[idx] = -pinv @ y
+        return lam, y - Q @ (Q.T @ y)
 
-    def solve(self, b, cap, guess=None):
+    def solve(self, y_star, cap, guess=None):
         """
-        Return (L, clamped) as arrays; clamped[i] when L_i is at its bound.
+        Return (L, clamped, y+); clamped[i] when L_i is at its bound.
 
         guess: a starting pattern (+1 / -1 at the bounds, 0 free), e.g. the last step's;
         by default the unknowns beyond their bounds in the unconstrained solution.
         """
-        b, cap = [float(x) for x in b], [float(x) for x in cap]
-        n = self.n
-        tol = 1e-12 * max(max(map(abs, b)), self.scale * max(cap), 1e-300)
+        d = self.d
+        y_star = np.asarray(y_star, dtype=float)
+        cap = np.asarray(cap, dtype=float) * d       # the scaled unknowns: d L
+        bounded = cap < math.inf
+        tol = 1e-11 * max(float(np.max(np.abs(y_star))), 1e-300)   # a speed, scaled as y
+        cap_0 = np.where(bounded, cap, 0.0)          # what a clamped unknown would be at
         if guess is None:
-            lam = self._solve([0.0] * n, b, cap)
-            guess = [math.copysign(1.0, x) if abs(x) > c else 0.0 for x, c in zip(lam, cap)]
-        state = [float(x) for x in guess]
+            lam = self._solve(np.zeros(self.n), y_star, cap_0)[0]
+            guess = np.sign(lam) * (np.abs(lam) > cap)
+        state = np.where(bounded, np.asarray(guess, dtype=float), 0.0)
         for _ in range(self.max_iter):
-            lam = self._solve(state, b, cap)
-            excess = [abs(lam[i]) - cap[i] if state[i] == 0 else -math.inf for i in range(n)]
-            worst = max(range(n), key=excess.__getitem__)
-            if excess[worst] > 0.0:
+            lam, y = self._solve(state, y_star, cap_0)
+            excess = np.where(state == 0, np.abs(lam) - cap, -math.inf)
+            worst = int(np.argmax(excess))
+            if excess[worst] > tol:
                 state[worst] = math.copysign(1.0, lam[worst])
                 continue
-            ok, g = self._kkt(state, lam, b, cap, tol)
-            if ok:
-                return np.array(lam), np.array(state) != 0
-            pull = [state[i] * g[i] if state[i] != 0 else -math.inf for i in range(n)]
-            state[max(range(n), key=pull.__getitem__)] = 0.0
-        for pattern in itertools.product((0.0, 1.0, -1.0), repeat=n):  # pragma: no cover
-            lam = self._solve(pattern, b, cap)
-            if self._kkt(pattern, lam, b, cap, tol)[0]:
-                return np.array(lam), np.array(pattern) != 0
-        raise ArithmeticError('box QP without a solution: A is not positive definite')
+            pull = np.where(state != 0, state * (self.J.T @ y), -math.inf)
+            worst = int(np.argmax(pull))
+            if pull[worst] <= tol:  # at +cap g <= 0, at -cap g >= 0: the conditions hold
+                return self._result(lam, state, cap, y)
+            state[worst] = 0.0
+        choices = [(0.0, 1.0, -1.0) if c else (0.0,) for c in bounded]
+        best = None
+        for pattern in itertools.product(*choices):
+            pattern = np.array(pattern)
+            lam, y = self._solve(pattern, y_star, cap_0)
+            violation = max(float(np.max(np.where(pattern == 0, np.abs(lam) - cap, 0.0))),
+                            float(np.max(pattern * (self.J.T @ y))))
+            if best is None or violation < best[0]:
+                best = (violation, lam, pattern, y)
+            if violation <= tol:
+                break
+        _, lam, pattern, y = best
+        return self._result(lam, pattern, cap, y)  # the least violation: round-off at worst
+
+    def _result(self, lam, state, cap, y):
+        return np.clip(lam, -cap, cap) / self.d, state != 0, y   # round-off past a bound
 
 
 def solve_box(A, b, cap):
-    """Minimize 1/2 L^T A L + b^T L over |L_i| <= cap_i (BoxSolver, once)."""
-    return BoxSolver(A).solve(b, cap)
+    """Minimize 1/2 L^T A L + b^T L over |L_i| <= cap_i, A definite (BoxSolver, once)."""
+    w, V = np.linalg.eigh(np.asarray(A, dtype=float))
+    J = np.sqrt(w)[:, None] * V.T                      # A = J^T J
+    lam, clamped, _ = BoxSolver(J).solve((V.T @ np.asarray(b, dtype=float)) / np.sqrt(w), cap)
+    return lam, clamped
+
+
+class ReducedForm(NamedTuple):
+    """
+    Hold the constants of the body models' fast paths, as Python floats.
+
+    simulated_base's _rolling_steps and _fixed_steps read them by name; row-major matrices
+    as tuples of rows.
+
+    Rolling (all rollers stick along their axes, w = G v): G (4 x 3), H (4 x 3, rho = H v),
+    M_v_inv (3 x 3, of M_v = Mb + (Iw + h d) G^T G), wheel_t (T's wheel entries -r_i t_ix),
+    wheel_k (1/(r_i s_ix): Lambda_i = that times Iw (w_i - w+_i) + h (u_i - d w+_i) +
+    wheel_t_i Phi_i). Loads: n0, n_ax, n_ay, transfer (whether they change with the
+    acceleration). Fixed (no roller slides or rolls: w_i = vx / r_i, vy = wz = 0):
+    inv_r (1/r_i), m_fixed = m + Iw sum 1/r_i^2, m_fixed_h = m + (Iw + h d) sum 1/r_i^2,
+    axes (s_ix, s_iy), arm_y (p_iy - c_y), track (2 b). Scalars: d, iw, m, c_rr, mu
+    (None in rigid_body: no bound), cx, cy, weight (m g).
+    """
+
+    G: Tuple
+    H: Tuple
+    M_v_inv: Tuple
+    wheel_t: Tuple
+    wheel_k: Tuple
+    n0: Tuple
+    n_ax: Tuple
+    n_ay: Tuple
+    transfer: bool
+    inv_r: Tuple
+    m_fixed: float
+    m_fixed_h: float
+    axes: Tuple
+    arm_y: Tuple
+    track: float
+    d: float
+    iw: float
+    m: float
+    c_rr: float
+    mu: object
+    cx: float
+    cy: float
+    weight: float
+
+
+def _rows(M):
+    return tuple(tuple(float(x) for x in row) for row in np.atleast_2d(M))
 
 
 class BodyModel:
@@ -166,14 +280,20 @@ class BodyModel:
     One base on the floor, rigid_body or roller_contact: state nu, one step at a time.
 
     Parameters by their schema names; wheel_radius is the nominal radius and
-    actual_wheel_radius_scale the true radii over it.
+    actual_wheel_radius_scale the true radii over it, actual_roller_angle the rollers'.
+
+    mode says what the last step (or set_state) found, for the fast paths: 'rolling' (no
+    roller slides along its axis and every roller rolls, rolling_sign its direction, 0
+    without rolling resistance), 'fixed' (no roller slides or rolls: the base rolls
+    straight on its wheels) or None (anything else: the general step).
     """
 
     MODELS = ('rigid_body', 'roller_contact')
 
     def __init__(self, model, h, mass, inertia_z, wheel_inertia, viscous_friction,
                  wheel_radius, half_track_width, half_wheelbase, friction_coefficient,
-                 rolling_resistance, center_of_mass, actual_wheel_radius_scale):
+                 rolling_resistance, center_of_mass, actual_wheel_radius_scale,
+                 actual_roller_angle=(ROLLER_ANGLE,)):
         if model not in self.MODELS:
             raise ValueError('unknown model %r' % (model,))
         self.model, self.h = model, float(h)
@@ -181,53 +301,60 @@ class BodyModel:
         a, b = float(half_track_width), float(half_wheelbase)
         m, iz, iw = float(mass), float(inertia_z), float(wheel_inertia)
         self.mass, self.wheel_inertia = m, iw
-        self.viscous_friction = float(viscous_friction)
+        d_m = self.viscous_friction = float(viscous_friction)
         self.mu = float(friction_coefficient)
         self.c_rr = float(rolling_resistance)
         cx, cy, hc = (float(v) for v in center_of_mass)
         self.com = (cx, cy, hc)
         self.radii = float(wheel_radius) * np.asarray(actual_wheel_radius_scale, dtype=float)
         self.points = np.array([[b, -a], [b, a], [-b, a], [-b, -a]])    # p_i in base_link
-        s = SQRT1_2 * np.array([[1.0, 1.0], [1.0, -1.0], [1.0, 1.0], [1.0, -1.0]])
+        s = self.axes = roller_axes(actual_roller_angle)
         t = np.column_stack([-s[:, 1], s[:, 0]])                          # t_i = z x s_i
         d = self.points - (cx, cy)                                        # p_i - c
         self.W = self._jacobian(s, d)
         self.T = self._jacobian(t, d)
         self.m_diag = np.array([m, m, iz, iw, iw, iw, iw])               # Mg
-        self.m_inv = 1.0 / self.m_diag
-        self.A = self.W.T @ (self.m_inv[:, None] * self.W)               # Delassus matrix
-        self.A_inv = np.linalg.inv(self.A)
-        self.box = BoxSolver(self.A)
-        self._m_inv_W = self.m_inv[:, None] * self.W
+        # viscous friction implicit: the wheels' rows of the step carry Iw + h d
+        self.m_step = self.m_diag + self.h * np.array([0.0, 0.0, 0.0] + [d_m] * 4)
+        self.m_step_inv = 1.0 / self.m_step
+        # the contact directions of the solve: along the roller axes (friction) and, with
+        # rolling resistance, across them
+        self.dirs = np.hstack([self.W, self.T]) if self.c_rr > 0.0 else self.W
+        self.m_step_sqrt = np.sqrt(self.m_step)
+        self.box = BoxSolver(self.dirs / self.m_step_sqrt[:, None])
+        self.A = self.dirs.T @ (self.m_step_inv[:, None] * self.dirs)     # Delassus matrix
         # Reduced form: w = G v on sigma = 0 (W_body^T v + diag(-r_i s_ix) w = 0).
         self.G = self.W[:3].T / (self.radii * s[:, 0])[:, None]
         self.E = np.vstack([np.eye(3), self.G])
-        self.M_v = self.E.T @ (self.m_diag[:, None] * self.E)
-        self.M_v_inv = np.linalg.inv(self.M_v)
+        self.M_v = self.E.T @ (self.m_step[:, None] * self.E)
         self.H = self.T.T @ self.E                                        # rho = H v
         # Normal loads N = n0 + Nx a_x + Ny a_y (least-norm share + load transfer).
         x, y = self.points[:, 0], self.points[:, 1]
+        self.weight = m * GRAVITY
         self.n0 = m * (GRAVITY / 4.0 + x * GRAVITY * cx / (4 * b * b)
                        + y * GRAVITY * cy / (4 * a * a))
         self.n_ax = -m * x * hc / (4 * b * b)
         self.n_ay = -m * y * hc / (4 * a * a)
-        self.v_roll = max(ROLLING_SPEED, 2.0 * self.c_rr * GRAVITY * self.h)
-        # The reduced form's constants as Python floats, for the scalar fast path
-        # (simulated_base's _stick_steps): G, H, M_v^-1 row-major, n0, n_ax, n_ay, T's wheel
-        # entries -r_i t_ix, 1/(r_i s_ix) (Lambda_i = that times Iw (w_i - w+_i) + h Q_w,i),
-        # whether loads change with acceleration; and d, Iw, m, c_rr, v_roll, c_x, c_y.
-        self.stick = (tuple(map(tuple, self.G.tolist())), tuple(map(tuple, self.H.tolist())),
-                      tuple(self.M_v_inv.ravel().tolist()), tuple(self.n0.tolist()),
-                      tuple(self.n_ax.tolist()), tuple(self.n_ay.tolist()),
-                      tuple(float(self.T[3 + i, i]) for i in range(4)),
-                      tuple((1.0 / (self.radii * s[:, 0])).tolist()), hc != 0.0)
-        self.stick_scalars = (self.viscous_friction, iw, m, self.c_rr, self.v_roll, cx, cy)
+        inv_r = 1.0 / self.radii
+        self.reduced = ReducedForm(
+            G=_rows(self.G), H=_rows(self.H), M_v_inv=_rows(np.linalg.inv(self.M_v)),
+            wheel_t=tuple(float(self.T[3 + i, i]) for i in range(4)),
+            wheel_k=tuple((1.0 / (self.radii * s[:, 0])).tolist()),
+            n0=tuple(self.n0.tolist()), n_ax=tuple(self.n_ax.tolist()),
+            n_ay=tuple(self.n_ay.tolist()), transfer=hc != 0.0 or not np.all(self.n0 > 0.0),
+            inv_r=tuple(inv_r.tolist()), m_fixed=m + iw * float(inv_r @ inv_r),
+            m_fixed_h=m + (iw + self.h * d_m) * float(inv_r @ inv_r), axes=_rows(s),
+            arm_y=tuple(d[:, 1].tolist()), track=2.0 * b, d=d_m, iw=iw, m=m,
+            c_rr=self.c_rr, mu=self.mu if self.roller else None, cx=cx, cy=cy,
+            weight=self.weight)
         self.nu = np.zeros(7)
         self.accel = np.zeros(2)       # centre of mass acceleration of the last step
         self.slip = np.zeros(4)        # sigma+ of the last step [m/s]
         self.sliding = np.zeros(4, dtype=bool)  # contacts at their friction limit, last step
-        self.sticking = True           # none of them: nu is on sigma = 0
         self.impulse = np.zeros(4)     # Lambda of the last step [N s]
+        self.rolling_impulse = np.zeros(4)  # Phi, rolling resistance, of the last step [N s]
+        self._pattern = np.zeros(len(self.A))
+        self.mode, self.rolling_sign = 'fixed', (0.0,) * 4
 
     def _jacobian(self, e, d):
         """Rows of e_i . v_c,i in nu: body (e_x, e_y, e . z x d_i), wheel i -r_i e_ix."""
@@ -251,18 +378,46 @@ class BodyModel:
         """Return the four wheel speeds [rad/s]."""
         return self.nu[3:]
 
+    @property
+    def sticking(self):
+        """Whether no roller slid along its axis in the last step (nu on sigma = 0)."""
+        return self.mode is not None
+
     def set_state(self, twist, wheel_speeds):
         """Set base_link's twist and the wheel speeds (not projected: they may slip)."""
         vx, vy, wz = (float(v) for v in twist)
         cx, cy, _ = self.com
         self.nu = np.concatenate([[vx - wz * cy, vy + wz * cx, wz], wheel_speeds])
-        sigma = self.W.T @ self.nu  # on sigma = 0 but for rounding: the reduced form holds
-        self.sticking = bool(np.all(np.abs(sigma) <= 1e-12 * (1.0 + np.max(np.abs(self.nu)))))
+        self._find_mode()
 
     def roll(self):
         """Put the wheels on the body's motion: w = G v (the rigid constraint)."""
         self.nu[3:] = self.G @ self.nu[:3]
-        self.sticking = True
+        self._find_mode()
+
+    def _find_mode(self, sliding=None):
+        """
+        Find the mode the state is in, as the fast paths take it (they check it each step).
+
+        sliding: whether the last step's solve had a roller at its friction bound (None: a
+        state set from outside, judged by sigma = 0). Then 'rolling' if every roller rolls
+        (with rolling_sign its direction; without rolling resistance any state on sigma =
+        0), 'fixed' if none does (the base rolls straight), else general (None).
+        """
+        tol = 1e-12 * (1.0 + float(np.max(np.abs(self.nu))))
+        if sliding is None:
+            self._pattern = np.zeros(len(self.A))
+            sliding = not np.all(np.abs(self.W.T @ self.nu) <= tol)
+        self.mode, self.rolling_sign = None, (0.0,) * 4
+        if sliding:
+            return
+        rho = self.T.T @ self.nu
+        if self.c_rr == 0.0:
+            self.mode = 'rolling'
+        elif np.all(np.abs(rho) > tol):
+            self.mode, self.rolling_sign = 'rolling', tuple(np.sign(rho).tolist())
+        elif np.all(np.abs(rho) <= tol):
+            self.mode = 'fixed'
 
     @property
     def energy(self):
@@ -270,14 +425,19 @@ class BodyModel:
         return 0.5 * float(self.nu @ (self.m_diag * self.nu))
 
     def loads(self, accel=None):
-        """Return the normal loads N_i [N] for a centre of mass acceleration (default: last)."""
-        ax, ay = self.accel if accel is None else accel
-        return np.maximum(self.n0 + self.n_ax * ax + self.n_ay * ay, 0.0)
+        """
+        Return the normal loads N_i [N] for a centre of mass acceleration (default: last).
 
-    def rolling_force(self, nu, N):
-        """Return the rolling resistance f_i along t_i [N] at velocity nu and loads N."""
-        rho = self.T.T @ nu
-        return -self.c_rr * N * np.clip(rho / self.v_roll, -1.0, 1.0)
+        A wheel whose load would be negative lifts and carries none; the others then carry
+        the weight between them, in proportion (the sum is always m g).
+        """
+        ax, ay = self.accel if accel is None else accel
+        N = self.n0 + self.n_ax * ax + self.n_ay * ay
+        if np.all(N >= 0.0):
+            return N
+        N = np.maximum(N, 0.0)
+        total = float(N.sum())
+        return N * (self.weight / total) if total > 0.0 else np.full(4, self.weight / 4)
 
     # Stepping ----------------------------------------------------------------------------
 
@@ -292,27 +452,30 @@ class BodyModel:
         """
         One step with the wheel torques u held: steps 1-3 of the module docstring.
 
-        Returns the new nu; the impulses, slip speeds, sliding contacts and the
-        acceleration of the step are kept (impulse, slip, sliding, accel).
+        Returns the new nu; the impulses, slip speeds, sliding contacts, the mode and the
+        acceleration of the step are kept (impulse, rolling_impulse, slip, sliding, mode,
+        accel).
         """
-        h, nu = self.h, self.nu
+        h = self.h
         N = self.loads()
-        Q = self.T @ self.rolling_force(nu, N)
-        Q[3:] += np.asarray(u, dtype=float) - self.viscous_friction * nu[3:]
-        nu_rot = self._rotated(nu)
-        nu_star = nu_rot + h * self.m_inv * Q
-        sigma_star = self.W.T @ nu_star
-        lam = -self.A_inv @ sigma_star
-        sliding = np.zeros(4, dtype=bool)
+        nu_rot = self._rotated(self.nu)
+        p = self.m_diag * nu_rot
+        p[3:] += h * np.asarray(u, dtype=float)
+        nu_star = p * self.m_step_inv
+        y_star = nu_star * self.m_step_sqrt
+        n = len(self._pattern)
+        cap = np.full(n, math.inf)
         if self.roller:
-            cap = self.mu * N * h
-            if np.any(np.abs(lam) > cap):
-                # start from the last step's pattern if it slid, else from the violators
-                guess = np.sign(self.impulse) * self.sliding if self.sliding.any() else \
-                    np.sign(lam) * (np.abs(lam) > cap)
-                lam, sliding = self.box.solve(sigma_star, cap, guess.tolist())
-        self.nu = nu_star + self._m_inv_W @ lam
+            cap[:4] = self.mu * N * h
+        if n > 4:
+            cap[4:] = self.c_rr * N * h
+        x, clamped, y = self.box.solve(y_star, cap, self._pattern)
+        self._pattern = np.sign(x) * clamped
+        self.nu = y / self.m_step_sqrt
         self.accel = (self.nu[:2] - nu_rot[:2]) / h
-        self.impulse, self.sliding, self.sticking = lam, sliding, not sliding.any()
+        sliding = clamped[:4]
+        self.impulse, self.sliding = x[:4], sliding
+        self.rolling_impulse = x[4:] if self.c_rr > 0.0 else np.zeros(4)
         self.slip = self.W.T @ self.nu if sliding.any() else np.zeros(4)
+        self._find_mode(sliding.any())
         return self.nu

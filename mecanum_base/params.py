@@ -87,6 +87,17 @@ def four_radius_scales(v):
     return None
 
 
+ROLLER_ANGLE_RANGE = (10.0, 80.0)
+
+
+def roller_angles(v):
+    """Reason v is refused, or None."""
+    values, (lo, hi) = list(v), ROLLER_ANGLE_RANGE
+    if len(values) not in (1, 4) or not all(_finite(x) and lo <= x <= hi for x in values):
+        return 'must be 1 or 4 angles from %g to %g degrees' % (lo, hi)
+    return None
+
+
 def six_non_negative(v):
     """Reason v is refused, or None."""
     values = list(v)
@@ -294,6 +305,10 @@ SCHEMA = (
     Param('actual_wheel_radius_scale', [1.0, 1.0, 1.0, 1.0],
           'true radius of each wheel over wheel_radius, wheel order; seen by the sim only',
           frozenset((SIM,)), four_radius_scales),
+    Param('actual_roller_angle', [45.0],
+          "the rollers' effective angle at the floor, degrees from the wheel's axle, one for "
+          'all wheels or four (wheel order); seen by the sim only (rigid_body, roller_contact)',
+          frozenset((SIM,)), roller_angles),
 )
 
 BY_NAME = {p.name: p for p in SCHEMA}
@@ -302,6 +317,83 @@ BY_NAME = {p.name: p for p in SCHEMA}
 def for_node(role):
     """List the parameters a node of this role declares, in schema order."""
     return [p for p in SCHEMA if role in p.nodes]
+
+
+def esc_loop_unstable(p):
+    """
+    Why the ESC speed loop cannot be stepped stably at this physics_rate, or None.
+
+    The loop is stepped explicitly (the torque held over a step), so it has a stability
+    bound in the step h = 1/physics_rate. Its fastest plant is a wheel alone: the paper's
+    null mode, a sliding wheel in roller_contact, inertia Iw. The loop on it,
+    w+ = a w + beta u, u = P (sp - w) + z, z+ = z + ki h (sp - w), P = kp + ki h, has the
+    characteristic polynomial x^2 - (1 + a - beta P) x + a - beta P + beta ki h, whose roots
+    lie inside the unit circle (Jury) iff beta (kp + ki h / 2) < 1 + a. The paper's model is
+    stepped exactly: a = exp(-d h / Iw), beta = (1 - a) / d; the body models with viscous
+    friction implicit: a = Iw / (Iw + h d), beta = h / (Iw + h d).
+    """
+    h, iw, d = 1.0 / p['physics_rate'], p['wheel_inertia'], p['viscous_friction']
+    if p['dynamics_model'] == 'paper':
+        a = math.exp(-d * h / iw)
+        beta = -math.expm1(-d * h / iw) / d
+    else:
+        a, beta = iw / (iw + h * d), h / (iw + h * d)
+    if beta * (p['esc_kp'] + 0.5 * p['esc_ki'] * h) < 1.0 + a:
+        return None
+    return ('the ESC loop is unstable at this step on a free wheel: needs beta (esc_kp + '
+            'esc_ki h/2) < 1 + a (docs/simulation.md), a higher physics_rate or lower gains')
+
+
+def paper_has_45_degree_rollers(p):
+    """Why actual_roller_angle does not fit dynamics_model, or None."""
+    if p['dynamics_model'] == 'paper' and any(a != 45.0 for a in p['actual_roller_angle']):
+        return ('the paper model is its 45 degree rollers exactly: an actual_roller_angle '
+                'other than 45 needs rigid_body or roller_contact')
+    return None
+
+
+def body_ill_conditioned(p):
+    """Why the body models cannot step these parameters accurately, or None (contact.py)."""
+    from .contact import MAX_CONDITION, reduced_inertia_condition
+    if p['dynamics_model'] == 'paper':
+        return None
+    cond = reduced_inertia_condition(*(p[n] for n in BODY_INERTIA))
+    if cond <= MAX_CONDITION:
+        return None
+    return ('the body on its wheels is too ill-conditioned to step in double precision '
+            '(condition %.3g of its inertia on the rolling constraint, at most %g): too little '
+            'inertia about the centre of mass for the wheels, or the centre far from them'
+            % (cond, MAX_CONDITION))
+
+
+BODY_INERTIA = ('mass', 'inertia_z', 'wheel_inertia', 'wheel_radius', 'half_track_width',
+                'half_wheelbase', 'center_of_mass', 'actual_wheel_radius_scale',
+                'actual_roller_angle')
+
+# Checks across parameters: (the names, the check of {name: value}); every name in a role.
+COMBINATIONS = (
+    (('esc_kp', 'esc_ki', 'wheel_inertia', 'viscous_friction', 'physics_rate',
+      'dynamics_model'), esc_loop_unstable),
+    (('actual_roller_angle', 'dynamics_model'), paper_has_45_degree_rollers),
+    (BODY_INERTIA + ('dynamics_model',), body_ill_conditioned),
+)
+
+
+def combination_refusals(values, role):
+    """
+    Return the refusals of the cross-parameter checks of a role's {name: value}.
+
+    All of them, as (names, text); the text in one wording with `refusal`: the names, their
+    values, the reason.
+    """
+    out = []
+    for names, check in COMBINATIONS:
+        if all(role in BY_NAME[n].nodes for n in names):
+            reason = check(values)
+            if reason is not None:
+                out.append((names, refusal(', '.join(names), tuple(values[n] for n in names),
+                                           reason)))
+    return out
 
 
 def validate(values):

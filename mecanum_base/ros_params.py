@@ -10,7 +10,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 from rclpy.parameter import Parameter
 
-from .params import BY_NAME, for_node, refusal
+from .params import BY_NAME, combination_refusals, for_node, refusal
 
 _READ_ONLY = ('use_stamped_cmd_vel', 'publish_clock')
 
@@ -38,6 +38,10 @@ def _as_declared_type(param):
     if (isinstance(spec.default, list) and spec.default and isinstance(spec.default[0], float)
             and param.type_ == Parameter.Type.INTEGER_ARRAY):
         return Parameter(param.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in param.value])
+    if (isinstance(spec.default, list) and spec.default and isinstance(spec.default[0], float)
+            and param.type_ in (Parameter.Type.DOUBLE, Parameter.Type.INTEGER)):
+        # one number where numbers are declared: the list of one (actual_roller_angle:=40)
+        return Parameter(param.name, Parameter.Type.DOUBLE_ARRAY, [float(param.value)])
     return param
 
 
@@ -62,6 +66,10 @@ def declare_schema(node, role, on_change):
             reason = spec.validate(value)
             if reason is not None:
                 refused.append(refusal(spec.name, value, reason))
+    if not refused:  # the checks across parameters, on what the node would start with
+        refused = [text for _, text in combination_refusals(
+            {s.name: overrides[s.name].value if s.name in overrides else s.default
+             for s in specs}, role)]
     if refused:
         for text in refused:
             logger.fatal(text + '; not starting')
@@ -84,6 +92,15 @@ def declare_schema(node, role, on_change):
                     pending[p.name] = refusal(p.name, p.value, reason)
                     p = node.get_parameter(p.name)
             out.append(p)
+        merged = {s.name: node.get_parameter(s.name).value for s in specs
+                  if node.has_parameter(s.name)}
+        if len(merged) == len(specs):  # declared: the checks across parameters, as set
+            merged.update((p.name, p.value) for p in out if p.name in merged)
+            for names, text in combination_refusals(merged, role):
+                for i, p in enumerate(out):
+                    if p.name in names and p.name not in pending:
+                        pending[p.name] = text
+                        out[i] = node.get_parameter(p.name)
         return out
 
     def on_set(parameters):

@@ -18,10 +18,12 @@ feedback period of steps is one precomputed matrix product (the fast path); a pe
 which any torque would saturate is stepped one step at a time (the general path). Both
 give the same result.
 
-Body models: while every contact sticks the step reduces to the body's three velocities
-and runs in scalar Python (`_stick_steps`, the stick fast path); a step in which an ESC
-saturates or a contact would slide takes the general path (contact.py's impulse solve).
-Both give the same result to rounding.
+Body models: while no roller slides along its axis and every roller either rolls
+(`_rolling_steps`: the step reduces to the body's three velocities) or none does
+(`_fixed_steps`: the base rolls straight, one velocity), the step runs in scalar Python on
+contact.py's ReducedForm; a step in which an ESC saturates, a contact would slide or a
+roller start or stop rolling takes the general path (contact.py's impulse solve). Both
+give the same result to rounding.
 """
 
 import math
@@ -32,7 +34,7 @@ from .contact import BodyModel
 from .dynamics import mass_matrix, WheelDynamics
 from .kinematics import MecanumKinematics
 from .odometry import Odometry
-from .params import BY_NAME, for_node, SIM
+from .params import BY_NAME, combination_refusals, for_node, SIM
 
 # The model's parameters: the sim's part of the schema, less what only its node uses.
 NAMES = tuple(p.name for p in for_node(SIM) if p.name not in (
@@ -68,7 +70,11 @@ class SimulatedBase:
         if unknown:
             raise TypeError('unknown parameters %s' % sorted(unknown))
         old_seed = self.p.get('noise_seed')
-        p = self.p = {n: params.get(n, self.p.get(n, BY_NAME[n].default)) for n in NAMES}
+        p = {n: params.get(n, self.p.get(n, BY_NAME[n].default)) for n in NAMES}
+        refused = combination_refusals(p, SIM)
+        if refused:
+            raise ValueError('; '.join(text for _, text in refused))
+        self.p = p
         self._time_base, self.steps = self.time, 0
         self.kinematics = MecanumKinematics(
             p['wheel_radius'], p['half_track_width'], p['half_wheelbase'])
@@ -100,7 +106,8 @@ class SimulatedBase:
             p['dynamics_model'], self.h, **{n: p[n] for n in (
                 'mass', 'inertia_z', 'wheel_inertia', 'viscous_friction', 'wheel_radius',
                 'half_track_width', 'half_wheelbase', 'friction_coefficient',
-                'rolling_resistance', 'center_of_mass', 'actual_wheel_radius_scale')})
+                'rolling_resistance', 'center_of_mass', 'actual_wheel_radius_scale',
+                'actual_roller_angle')})
         if old is not None:
             self.body.set_state(old.twist, self.qd)
             self.body.accel = old.accel
@@ -198,8 +205,11 @@ class SimulatedBase:
         if self.body is not None:
             done = 0
             while done < n:
-                if self.body.sticking:  # on sigma = 0: the reduced form holds
-                    done += self._stick_steps(n - done)
+                mode = self.body.mode  # what the last step found: a fast path holds
+                if mode == 'rolling':
+                    done += self._rolling_steps(n - done)
+                elif mode == 'fixed':
+                    done += self._fixed_steps(n - done)
                 if done < n:
                     self.step()
                     done += 1
@@ -216,34 +226,40 @@ class SimulatedBase:
         for _ in range(n):
             self.step()
 
-    def _stick_steps(self, n):
+    def _rolling_steps(self, n):
         """
-        Body models' fast path: up to n steps in the reduced form while all contacts stick.
+        Body models' fast path: up to n steps in the reduced form while no roller slides.
 
-        contact.py's step with every contact sticking, in v = (vx, vy, wz) only (w = G v):
+        contact.py's step with every roller sticking along its axis and rolling across it
+        (mode 'rolling'), in v = (vx, vy, wz) only (w = G v):
             v+ = v + M_v^-1 (Mb (v_rot - v) + h (H^T f + G^T (u - d w)))
-        with the ESC law of `_esc` unsaturated. Stops before the first step in which an
-        ESC would saturate or (roller_contact) an impulse Lambda_i = Iw (w*_i - w+_i) /
-        (r_i s_ix) would pass mu N_i h; that step takes the general path. Scalar Python,
-        the four wheels written out: on 3- and 4-vectors numpy's per-call cost is larger
-        than the arithmetic. Returns the number of steps taken.
+        with f_i = -c_rr N_i rolling_sign_i and the ESC law of `_esc` unsaturated. Stops
+        before the first step in which an ESC would saturate, (roller_contact) an impulse
+        Lambda_i would pass mu N_i h, or a roller's rolling speed rho+_i = H_i v+ would not
+        keep its sign; that step takes the general path. Scalar Python, the four wheels
+        written out: on 3- and 4-vectors numpy's per-call cost is larger than the
+        arithmetic. Returns the number of steps taken.
         """
-        body, h = self.body, self.h
-        ((g10, g11, g12), (g20, g21, g22), (g30, g31, g32), (g40, g41, g42)), \
-            ((h10, h11, h12), (h20, h21, h22), (h30, h31, h32), (h40, h41, h42)), \
-            (m0, m1, m2, m3, m4, m5, m6, m7, m8), (n01, n02, n03, n04), \
-            (nx1, nx2, nx3, nx4), (ny1, ny2, ny3, ny4), (t1, t2, t3, t4), \
-            (k1, k2, k3, k4), transfer = body.stick
+        body, h, f = self.body, self.h, self.body.reduced
+        (g10, g11, g12), (g20, g21, g22), (g30, g31, g32), (g40, g41, g42) = f.G
+        (h10, h11, h12), (h20, h21, h22), (h30, h31, h32), (h40, h41, h42) = f.H
+        (m0, m1, m2), (m3, m4, m5), (m6, m7, m8) = f.M_v_inv
+        n01, n02, n03, n04 = f.n0
+        nx1, nx2, nx3, nx4 = f.n_ax
+        ny1, ny2, ny3, ny4 = f.n_ay
+        t1, t2, t3, t4 = f.wheel_t
+        k1, k2, k3, k4 = f.wheel_k
+        transfer, d, iw, m, cx, cy = f.transfer, f.d, f.iw, f.m, f.cx, f.cy
+        o1, o2, o3, o4 = body.rolling_sign
         kp, ki_h, tmax = self._esc_gains
-        d, iw, m, crr, v_roll, cx, cy = body.stick_scalars
-        cap_h = body.mu * h if body.roller else -1.0  # < 0: no friction limit
+        cap_h = f.mu * h if f.mu is not None else -1.0  # < 0: no friction limit
+        crr = f.c_rr
         s1, s2, s3, s4 = self.setpoint.tolist()
         z1, z2, z3, z4 = self.z.tolist()
         vx, vy, wz = body.nu[:3].tolist()
         ax, ay = body.accel.tolist()
-        N1, N2, N3, N4 = (max(n + nx * ax + ny * ay, 0.0) for n, nx, ny in zip(
-            (n01, n02, n03, n04), (nx1, nx2, nx3, nx4), (ny1, ny2, ny3, ny4)))  # = loads()
-        integrate, cos, sin, v_roll_inv = self.pose.integrate, math.cos, math.sin, 1.0 / v_roll
+        N1, N2, N3, N4 = body.loads().tolist()
+        integrate, cos, sin = self.pose.integrate, math.cos, math.sin
         sw1 = sw2 = sw3 = sw4 = 0.0
         u_done = self.u
         done = 0
@@ -259,25 +275,15 @@ class SimulatedBase:
             if not (-tmax <= u1 <= tmax and -tmax <= u2 <= tmax and -tmax <= u3 <= tmax
                     and -tmax <= u4 <= tmax):
                 break
-            # loads (load transfer from the last step's acceleration), rolling resistance
-            if transfer:
+            if transfer:  # loads from the last step's acceleration (= body.loads())
                 N1 = n01 + nx1 * ax + ny1 * ay
                 N2 = n02 + nx2 * ax + ny2 * ay
                 N3 = n03 + nx3 * ax + ny3 * ay
                 N4 = n04 + nx4 * ax + ny4 * ay
-                N1, N2 = (N1 if N1 > 0.0 else 0.0), (N2 if N2 > 0.0 else 0.0)
-                N3, N4 = (N3 if N3 > 0.0 else 0.0), (N4 if N4 > 0.0 else 0.0)
-            if crr:  # f_i = -c_rr N_i sat(rho_i / v_roll), rho = H v
-                x1 = (h10 * vx + h11 * vy + h12 * wz) * v_roll_inv
-                x2 = (h20 * vx + h21 * vy + h22 * wz) * v_roll_inv
-                x3 = (h30 * vx + h31 * vy + h32 * wz) * v_roll_inv
-                x4 = (h40 * vx + h41 * vy + h42 * wz) * v_roll_inv
-                f1 = -crr * N1 * (x1 if -1.0 < x1 < 1.0 else (1.0 if x1 > 0.0 else -1.0))
-                f2 = -crr * N2 * (x2 if -1.0 < x2 < 1.0 else (1.0 if x2 > 0.0 else -1.0))
-                f3 = -crr * N3 * (x3 if -1.0 < x3 < 1.0 else (1.0 if x3 > 0.0 else -1.0))
-                f4 = -crr * N4 * (x4 if -1.0 < x4 < 1.0 else (1.0 if x4 > 0.0 else -1.0))
-            else:
-                f1 = f2 = f3 = f4 = 0.0
+                if N1 < 0.0 or N2 < 0.0 or N3 < 0.0 or N4 < 0.0:
+                    N1, N2, N3, N4 = body.loads((ax, ay)).tolist()
+            # rolling resistance at its bound, against the rolling: f_i = -c_rr N_i o_i
+            f1, f2, f3, f4 = -crr * N1 * o1, -crr * N2 * o2, -crr * N3 * o3, -crr * N4 * o4
             q1, q2, q3, q4 = u1 - d * w1, u2 - d * w2, u3 - d * w3, u4 - d * w4
             # the frame turns by wz h: Mb (v_rot - v)
             c, s = cos(wz * h), sin(wz * h)
@@ -293,16 +299,21 @@ class SimulatedBase:
             dvy = m3 * r0 + m4 * r1 + m5 * r2
             dwz = m6 * r0 + m7 * r1 + m8 * r2
             nvx, nvy, nwz = vx + dvx, vy + dvy, wz + dwz
+            if crr and not ((h10 * nvx + h11 * nvy + h12 * nwz) * o1 > 0.0
+                            and (h20 * nvx + h21 * nvy + h22 * nwz) * o2 > 0.0
+                            and (h30 * nvx + h31 * nvy + h32 * nwz) * o3 > 0.0
+                            and (h40 * nvx + h41 * nvy + h42 * nwz) * o4 > 0.0):
+                break  # a roller would stop rolling: the general step solves it
             w1n = g10 * nvx + g11 * nvy + g12 * nwz
             w2n = g20 * nvx + g21 * nvy + g22 * nwz
             w3n = g30 * nvx + g31 * nvy + g32 * nwz
             w4n = g40 * nvx + g41 * nvy + g42 * nwz
-            if cap_h >= 0.0:
+            if cap_h >= 0.0:  # Lambda_i = k_i (Iw (w_i - w+_i) + h (u_i - d w+_i + t_i f_i))
                 c1, c2, c3, c4 = cap_h * N1, cap_h * N2, cap_h * N3, cap_h * N4
-                if not (-c1 <= k1 * (iw * (w1 - w1n) + h * (q1 + t1 * f1)) <= c1
-                        and -c2 <= k2 * (iw * (w2 - w2n) + h * (q2 + t2 * f2)) <= c2
-                        and -c3 <= k3 * (iw * (w3 - w3n) + h * (q3 + t3 * f3)) <= c3
-                        and -c4 <= k4 * (iw * (w4 - w4n) + h * (q4 + t4 * f4)) <= c4):
+                if not (-c1 <= k1 * (iw * (w1 - w1n) + h * (u1 - d * w1n + t1 * f1)) <= c1
+                        and -c2 <= k2 * (iw * (w2 - w2n) + h * (u2 - d * w2n + t2 * f2)) <= c2
+                        and -c3 <= k3 * (iw * (w3 - w3n) + h * (u3 - d * w3n + t3 * f3)) <= c3
+                        and -c4 <= k4 * (iw * (w4 - w4n) + h * (u4 - d * w4n + t4 * f4)) <= c4):
                     break  # a contact would slide: the general step solves it
             ax, ay = (dvx - drx) / h, (dvy - dry) / h
             vx, vy, wz = nvx, nvy, nwz
@@ -313,13 +324,82 @@ class SimulatedBase:
             w_done = (w1n, w2n, w3n, w4n)
             done += 1
         if done:
-            body.nu[:] = (vx, vy, wz) + w_done  # on sigma = 0: w = G v
-            body.accel[:] = (ax, ay)
-            self.qd = np.array(w_done)
-            self.q = self.q + h * np.array((sw1, sw2, sw3, sw4))
-            self.z, self.u = np.array((z1, z2, z3, z4)), np.array(u_done)
-            self.steps += done
+            self._fast_done(done, (vx, vy, wz) + w_done, (ax, ay), (sw1, sw2, sw3, sw4),
+                            (z1, z2, z3, z4), u_done)
         return done
+
+    def _fixed_steps(self, n):
+        """
+        Body models' fast path while no roller slides or rolls (mode 'fixed'): up to n steps.
+
+        Every contact point is at rest on the floor, so the base rolls straight on its
+        wheels: vy = wz = 0, w_i = vx / r_i, and contact.py's step reduces to
+            vx+ = (m_fixed vx + h sum u_i / r_i) / m_fixed_h
+        (the step's minimum along that line). The floor's forces hold it there if some
+        sideways force F_iy at each wheel keeps both impulses in their bounds: along the
+        roller axis |s_i . F_i| <= mu N_i h, across it |t_i . F_i| <= c_rr N_i h, with F_ix
+        the wheel's own (Iw (w_i - w+_i) + h (u_i - d w+_i)) / r_i. Sideways and in yaw the
+        body does not move, so F_1y + F_2y = -(F_3y + F_4y) = sum (p_iy - c_y) F_ix / (2 b):
+        each wheel's bounds give an interval of F_iy, each pair's sum must be reachable.
+        Stops before the first step in which that fails or an ESC would saturate.
+        """
+        body, h, f = self.body, self.h, self.body.reduced
+        kp, ki_h, tmax = self._esc_gains
+        inv_r, iw, d, arm, axes = f.inv_r, f.iw, f.d, f.arm_y, f.axes
+        cap_s = f.mu * h if f.mu is not None else math.inf
+        cap_t = f.c_rr * h
+        sp, z = self.setpoint.tolist(), self.z.tolist()
+        vx, ax = float(body.nu[0]), float(body.accel[0])
+        N = body.loads((ax, 0.0)).tolist()
+        integrate = self.pose.integrate
+        sw, u_done, done = [0.0] * 4, self.u, 0
+        while done < n:
+            w = [vx * k for k in inv_r]
+            e = [a - b for a, b in zip(sp, w)]
+            y = [zi + ki_h * ei for zi, ei in zip(z, e)]
+            u = [kp * ei + yi for ei, yi in zip(e, y)]
+            if not all(-tmax <= ui <= tmax for ui in u):
+                break
+            if f.transfer:
+                N = body.loads((ax, 0.0)).tolist()
+            nvx = (f.m_fixed * vx + h * sum(ui * k for ui, k in zip(u, inv_r))) / f.m_fixed_h
+            wn = [nvx * k for k in inv_r]
+            fx = [(iw * (wi - wni) + h * (ui - d * wni)) * k
+                  for wi, wni, ui, k in zip(w, wn, u, inv_r)]
+            lo, hi = [], []
+            for (sx, sy), Fx, Ni in zip(axes, fx, N):
+                # |t . F| = |-sy Fx + sx Fy| <= c_rr N h;  |s . F| = |sx Fx + sy Fy| <= mu N h
+                a, b = (sy * Fx - cap_t * Ni) / sx, (sy * Fx + cap_t * Ni) / sx
+                if sy != 0.0 and cap_s < math.inf:
+                    c1, c2 = (-cap_s * Ni - sx * Fx) / sy, (cap_s * Ni - sx * Fx) / sy
+                    a, b = max(a, min(c1, c2)), min(b, max(c1, c2))
+                elif abs(sx * Fx) > cap_s * Ni:
+                    a, b = 1.0, -1.0
+                lo.append(a)
+                hi.append(b)
+            front = sum(ai * Fx for ai, Fx in zip(arm, fx)) / f.track
+            if not (lo[0] <= hi[0] and lo[1] <= hi[1] and lo[2] <= hi[2] and lo[3] <= hi[3]
+                    and lo[0] + lo[1] <= front <= hi[0] + hi[1]
+                    and lo[2] + lo[3] <= -front <= hi[2] + hi[3]):
+                break  # a roller would slide or roll: the general step solves it
+            ax = (nvx - vx) / h
+            vx, z, u_done, w_done = nvx, y, u, wn
+            integrate(vx * h, 0.0, 0.0)
+            sw = [a + b for a, b in zip(sw, wn)]
+            done += 1
+        if done:
+            self._fast_done(done, [vx, 0.0, 0.0] + w_done, (ax, 0.0), sw, z, u_done)
+        return done
+
+    def _fast_done(self, done, nu, accel, wheel_sums, z, u):
+        """Hand the state of `done` fast-path steps back: the body, wheels, ESCs."""
+        body = self.body
+        body.nu[:] = nu
+        body.accel[:] = accel
+        self.qd = body.nu[3:].copy()
+        self.q = self.q + self.h * np.array(wheel_sums)
+        self.z, self.u = np.array(z, dtype=float), np.array(u, dtype=float)
+        self.steps += done
 
     def _move_to(self, q_next):
         """Wheel angles after each of len(q_next) steps: integrate the pose, step by step."""

@@ -7,10 +7,10 @@ contact.py's matrices, and bounded by the time step's error where the step has o
 
 import math
 
-from hypothesis import given, settings, strategies as st
-from mecanum_base.contact import BodyModel, GRAVITY, solve_box
+from hypothesis import assume, given, settings, strategies as st
+from mecanum_base.contact import BodyModel, GRAVITY, MAX_CONDITION, solve_box
 from mecanum_base.kinematics import MecanumKinematics
-from mecanum_base.params import BY_NAME
+from mecanum_base.params import BY_NAME, combination_refusals, SIM
 from mecanum_base.simulated_base import SimulatedBase
 import numpy as np
 import pytest
@@ -24,7 +24,8 @@ ARC = {'half_track_width': 0.15, 'half_wheelbase': 0.1, 'rolling_resistance': 0.
 def _body(model='roller_contact', **kw):
     names = ('mass', 'inertia_z', 'wheel_inertia', 'viscous_friction', 'wheel_radius',
              'half_track_width', 'half_wheelbase', 'friction_coefficient',
-             'rolling_resistance', 'center_of_mass', 'actual_wheel_radius_scale')
+             'rolling_resistance', 'center_of_mass', 'actual_wheel_radius_scale',
+             'actual_roller_angle')
     p = {n: kw.pop(n, D[n]) for n in names}
     h = kw.pop('h', 1.0 / D['physics_rate'])
     assert not kw
@@ -281,13 +282,17 @@ def test_box_solve_meets_the_kkt_conditions(seed, cap):
         assert 0.5 * trial @ A @ trial + b @ trial >= f - tol
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=40, deadline=None)
 @given(st.sampled_from(['rigid_body', 'roller_contact']),
-       st.lists(st.floats(-30.0, 30.0), min_size=4, max_size=4),
-       st.floats(0.1, 1.5), st.floats(0.0, 0.3))
-def test_fast_path_equals_general_path(model, setpoint, mu, hc):
-    kw = {'dynamics_model': model, 'friction_coefficient': mu,
-          'center_of_mass': [0.01, 0.0, hc]}
+       st.one_of(st.lists(st.floats(-30.0, 30.0), min_size=4, max_size=4),
+                 st.floats(-30.0, 30.0).map(lambda w: [w] * 4)),   # straight: 'fixed'
+       st.floats(0.1, 1.5), st.floats(0.0, 0.3), st.sampled_from([0.0, 0.01, 0.3]),
+       st.sampled_from([[45.0], [40.0], [44.0, 45.0, 47.0, 45.0]]),
+       st.sampled_from([[1.0] * 4, [1.03, 1.0, 1.0, 1.0]]))
+def test_fast_path_equals_general_path(model, setpoint, mu, hc, c_rr, angle, radii):
+    kw = {'dynamics_model': model, 'friction_coefficient': mu, 'rolling_resistance': c_rr,
+          'center_of_mass': [0.01, 0.0, hc], 'actual_roller_angle': angle,
+          'actual_wheel_radius_scale': radii}
     fast, slow = SimulatedBase(**kw), SimulatedBase(**kw)
     for sim in (fast, slow):
         sim.set_setpoint(setpoint)
@@ -315,3 +320,199 @@ def test_switching_models_keeps_the_motion():
     sim.configure(dynamics_model='paper')
     _settle(sim, 3.0)
     assert np.allclose(sim.twist, (0.3, 0.1, 0.2), rtol=1e-3)
+
+
+# Rolling resistance in the solve: the sustained slide ---------------------------------------
+
+def _straight_with_a_larger_wheel(rate, seconds):
+    """Drive straight at 0.3 m/s, the front-right wheel 3 % larger, on the default floor."""
+    sim = SimulatedBase(dynamics_model='roller_contact', physics_rate=rate,
+                        actual_wheel_radius_scale=[1.03, 1.0, 1.0, 1.0])
+    sim.set_setpoint(sim.kinematics.inverse(0.3, 0.0, 0.0))
+    rolling = None
+    while sim.time < seconds - 1e-9:
+        sim.advance()
+        if rolling is None and sim.time >= 10.0 - 1e-9:
+            rolling = sim.twist[2]
+    return sim, rolling
+
+
+def test_sustained_slide_converges_in_the_step_and_drives_straight():
+    # Until the ESCs' wound-up internal torque reaches the friction bound every roller rolls
+    # (rolling resistance at c_rr N against it) and nothing slides: the ESCs' integrators
+    # settle the body where the errors no longer move it, v = G^+ sp (least squares), as in
+    # rigid_body. Then wheels 1 and 4 reach mu N: wheel 1 skids, its rim r_1 w faster than
+    # the ground, and the three wheels of radius r roll without slip, both ways, within
+    # their bounds: the base drives straight at r w, heading rate 0 (docs/simulation.md).
+    runs = {rate: _straight_with_a_larger_wheel(rate, 17.0) for rate in (1000, 2000, 5000)}
+    sim, rolling = runs[1000]
+    G = sim.body.G
+    expected = np.linalg.lstsq(G, sim.setpoint, rcond=None)[0]
+    w0 = float(sim.setpoint[0])
+    for rate, (sim, rolling_rate) in runs.items():
+        assert rolling_rate == pytest.approx(expected[2], rel=1e-6), rate
+        assert list(sim.body.sliding) == [True, False, False, True], rate
+        # wheels 2-4 roll without slip either way: the body goes straight at r w_i
+        assert abs(sim.twist[2]) < 1e-12 and abs(sim.twist[1]) < 1e-12
+        assert np.allclose(sim.twist[0], D['wheel_radius'] * sim.qd[1:], rtol=1e-9, atol=0)
+        r1 = 1.03 * D['wheel_radius']
+        assert sim.body.slip[0] == pytest.approx(
+            (D['wheel_radius'] * sim.qd[1] - r1 * sim.qd[0]) * math.sqrt(0.5), rel=1e-9)
+        assert np.allclose(sim.qd, w0, rtol=1e-4)   # the ESCs settling at their setpoints
+    # The heading the base ends with, which the slide's onset decides: within 2 % at
+    # 1, 2 and 5 kHz (first order in the step: the differences shrink with it).
+    yaw = {rate: sim.pose.yaw for rate, (sim, _) in runs.items()}
+    assert yaw[1000] > 0.05
+    for rate in (2000, 5000):
+        assert yaw[rate] == pytest.approx(yaw[1000], rel=0.02)
+    assert abs(yaw[5000] - yaw[2000]) < abs(yaw[2000] - yaw[1000])
+
+
+# Stable over the schema ------------------------------------------------------------------
+
+def _schema_float(name):
+    """Draw from a parameter's whole accepted range: its corners, log-uniform in between."""
+    lo, hi = BY_NAME[name].bounds
+    inner = st.floats(math.log(max(lo, 1e-6)), math.log(hi)).map(math.exp)
+    return st.one_of(st.sampled_from([lo, hi]), inner)
+
+
+_SCALES = st.lists(st.one_of(st.sampled_from([0.5, 2.0]), st.floats(0.5, 2.0)),
+                   min_size=4, max_size=4)
+_COM = st.tuples(st.sampled_from([0.0, -100.0, 100.0]) | st.floats(-0.5, 0.5),
+                 st.sampled_from([0.0, -100.0, 100.0]) | st.floats(-0.5, 0.5),
+                 st.sampled_from([0.0, 100.0]) | st.floats(0.0, 1.0)).map(list)
+_ANGLE = st.sampled_from([[10.0], [80.0], [45.0]]) | st.lists(
+    st.floats(10.0, 80.0), min_size=4, max_size=4)
+SCHEMA_BODY = st.fixed_dictionaries(dict(
+    {n: _schema_float(n) for n in ('mass', 'inertia_z', 'wheel_inertia', 'viscous_friction',
+                                   'wheel_radius', 'half_track_width', 'half_wheelbase',
+                                   'friction_coefficient', 'physics_rate')},
+    rolling_resistance=st.sampled_from([0.0, 1.0]) | st.floats(0.0, 1.0),
+    center_of_mass=_COM, actual_wheel_radius_scale=_SCALES, actual_roller_angle=_ANGLE))
+
+
+# A step's round-off: a few ulps, amplified by at most the condition number the schema
+# accepts (params.body_ill_conditioned), relative to the energy there is.
+ROUNDOFF = 64 * EPS * MAX_CONDITION
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.sampled_from(['rigid_body', 'roller_contact']), SCHEMA_BODY,
+       st.lists(st.floats(-1.0, 1.0), min_size=7, max_size=7), st.floats(-3.0, 3.0))
+def test_coasting_never_gains_energy_anywhere_in_the_schema(model, p, state, log_speed):
+    # No torque: the frame's turn keeps |v|, viscous friction (implicit) and the contact
+    # impulses (dissipative, whatever the loads) only take energy out; exactly so for each
+    # step's exact solve, and to its round-off (ROUNDOFF).
+    assume(not combination_refusals(dict(D, dynamics_model=model, **p), SIM))  # accepted
+    rate = p.pop('physics_rate')
+    body = _body(model, h=1.0 / rate, **p)
+    speed = 10.0 ** log_speed
+    body.set_state(np.array(state[:3]) * speed, np.array(state[3:]) * speed / p['wheel_radius'])
+    if model == 'rigid_body':
+        body.roll()
+    start = energy = body.energy
+    for _ in range(40):
+        body.step(np.zeros(4))
+        assert np.all(np.isfinite(body.nu))
+        assert body.energy <= energy + ROUNDOFF * start, (energy, body.energy, start)
+        energy = body.energy
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.sampled_from(['rigid_body', 'roller_contact']), SCHEMA_BODY,
+       st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3), st.floats(-2.0, 1.0))
+def test_coasting_on_the_fast_paths_never_gains_energy(model, p, twist, log_speed):
+    # The same through SimulatedBase (its fast paths, rolling and fixed), ESCs without gains.
+    assume(not combination_refusals(dict(D, dynamics_model=model, esc_kp=0.0, esc_ki=0.0, **p),
+                                    SIM))
+    sim = SimulatedBase(dynamics_model=model, esc_kp=0.0, esc_ki=0.0, **p)
+    sim.set_setpoint(np.zeros(4))
+    speed = 10.0 ** log_speed
+    sim.body.set_state(np.array(twist) * speed, sim.body.G @ (np.array(twist) * speed))
+    sim.qd = sim.body.wheel_speeds.copy()
+    start = energy = sim.energy
+    for _ in range(20):
+        sim.advance(5)
+        assert np.all(np.isfinite(sim.body.nu))
+        assert sim.energy <= energy + ROUNDOFF * start, (energy, sim.energy, start)
+        energy = sim.energy
+
+
+def test_esc_loop_bound_is_the_loops_stability():
+    # The refusal's bound (params.esc_loop_unstable): the spectral radius of the ESC loop on
+    # a free wheel, for each model's step, crosses 1 where the bound does.
+    iw, d, ki, h = D['wheel_inertia'], D['viscous_friction'], D['esc_ki'], 1e-3
+    for model in ('paper', 'roller_contact'):
+        if model == 'paper':
+            a = math.exp(-d * h / iw)
+            beta = (1.0 - a) / d
+        else:
+            a, beta = iw / (iw + h * d), h / (iw + h * d)
+        kp_edge = (1.0 + a) / beta - 0.5 * ki * h
+        for kp, stable in ((0.99 * kp_edge, True), (1.01 * kp_edge, False)):
+            P = kp + ki * h
+            loop = np.array([[a - beta * P, beta], [-ki * h, 1.0]])
+            assert (max(abs(np.linalg.eigvals(loop))) < 1.0) == stable
+            p = dict(D, dynamics_model=model, esc_kp=kp, physics_rate=1.0 / h)
+            refused = combination_refusals(p, SIM)
+            assert bool(refused) != stable
+            if not stable:
+                names, text = refused[0]
+                assert 'esc_kp' in names and 'physics_rate' in names
+                assert text.startswith('parameter esc_kp, esc_ki, wheel_inertia')
+                with pytest.raises(ValueError, match='refused'):
+                    SimulatedBase(dynamics_model=model, esc_kp=kp, physics_rate=1.0 / h)
+    # the defaults keep a margin of about 20 at 1 kHz
+    assert not combination_refusals(D, SIM)
+
+
+# The rollers' effective angle -------------------------------------------------------------
+
+@pytest.mark.parametrize('model', ['rigid_body', 'roller_contact'])
+def test_roller_angle_shortens_sideways_and_rotation_not_forward(model):
+    # On sigma = 0 with alpha the rollers' angle from the axle, r_i w_i = u_x + cot(alpha)
+    # u_y at each contact (u the body's velocity there): forward is unchanged, sideways
+    # comes out tan(alpha) of the command, rotation k / (a + b cot alpha) of it.
+    alpha = 40.0
+    a, b = D['half_track_width'], D['half_wheelbase']
+    cot = 1.0 / math.tan(math.radians(alpha))
+    expected = {(0.3, 0.0, 0.0): (0.3, 0.0, 0.0),
+                (0.0, 0.3, 0.0): (0.0, 0.3 * math.tan(math.radians(alpha)), 0.0),
+                (0.0, 0.0, 0.8): (0.0, 0.0, 0.8 * (a + b) / (a + b * cot))}
+    assert expected[(0.0, 0.3, 0.0)][1] == pytest.approx(0.3 * 0.839, rel=1e-3)
+    for command, truth in expected.items():
+        sim = SimulatedBase(dynamics_model=model, actual_roller_angle=[alpha])
+        sim.set_setpoint(sim.kinematics.inverse(*command))
+        _settle(sim, 6.0)
+        slid = sim.slip_steps.copy()   # (the setpoint step may slide roller_contact at first)
+        _settle(sim, 1.0)
+        assert np.array_equal(sim.slip_steps, slid)
+        assert np.allclose(sim.twist, truth, rtol=0, atol=1e-9), (command, sim.twist)
+
+
+def test_lateral_and_rotation_scale_represent_one_roller_angle_exactly():
+    # The body's rolling constraint w = G v is the calibrated inverse kinematics with
+    # lateral_scale tan(alpha), rotation_scale k / (a + b cot alpha) and the true radii:
+    # exactly, for one angle at all four wheels; four different angles are not of that form.
+    a, b, r = D['half_track_width'], D['half_wheelbase'], D['wheel_radius']
+    scales = [1.03, 0.98, 1.0, 1.01]
+    for alpha in (30.0, 40.0, 45.0, 55.0):
+        t = math.tan(math.radians(alpha))
+        body = _body(actual_roller_angle=[alpha], actual_wheel_radius_scale=scales,
+                     center_of_mass=[0.0, 0.0, 0.1])
+        kin = MecanumKinematics(r, a, b, scales, lateral_scale=t,
+                                rotation_scale=(a + b) / (a + b / t))
+        assert np.allclose(body.G, kin.J, rtol=1e-14, atol=0)
+    body = _body(actual_roller_angle=[40.0, 45.0, 45.0, 45.0])
+    ratios = body.G[:, 1] / body.G[:, 0]        # the lateral coefficient per wheel
+    assert not np.allclose(np.abs(ratios), abs(ratios[1]))
+
+
+def test_the_paper_model_refuses_another_roller_angle():
+    with pytest.raises(ValueError, match='actual_roller_angle'):
+        SimulatedBase(actual_roller_angle=[40.0])
+    sim = SimulatedBase(dynamics_model='rigid_body', actual_roller_angle=[40.0])
+    with pytest.raises(ValueError, match='paper model is its 45 degree rollers'):
+        sim.configure(dynamics_model='paper')
+    assert sim.p['dynamics_model'] == 'rigid_body'   # a refused set changes nothing

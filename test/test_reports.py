@@ -57,6 +57,21 @@ def test_a_refused_start_up_value_stops_the_node(launch, test_node, namespace, r
     assert len(wheels) == 0  # a base with the wrong geometry never moved
 
 
+def test_a_refused_start_up_combination_stops_the_sim(launch, test_node, namespace):
+    # Each value in its range, the two together refused (params.COMBINATIONS), named together.
+    wheels = test_node.collect(Float64MultiArray, namespace + '/wheel_commands')
+    proc = launch('mecanum_sim', namespace=namespace,
+                  params={'esc_kp': 5.0, 'physics_rate': 100.0})
+    assert wait_until(lambda: not proc.alive(), 30.0), proc.output()
+    assert proc.proc.returncode == 1, proc.output()
+    out = proc.output()
+    assert 'parameter esc_kp, esc_ki, wheel_inertia, viscous_friction, physics_rate, ' \
+        'dynamics_model: (5.0, 1.0, 0.001, 0.01, 100.0, \'paper\') refused, the ESC loop is ' \
+        'unstable' in out, out
+    assert '; not starting' in out and 'Traceback' not in out, out
+    assert len(wheels) == 0
+
+
 def test_every_refused_value_is_named_at_once(launch, namespace):
     # (without the params file: rcl keeps its double over a string given with -p)
     proc = launch('mecanum_driver', namespace=namespace, config=False,

@@ -216,6 +216,14 @@ def test_parameters_are_refused_with_a_reason(launch, test_node, namespace):
         (result,) = test_node.set_parameters(node, {name: value})
         assert not result.successful and name in result.reason
     assert test_node.get_parameters(node, ['mass'])['mass'] == D['mass']
+    # A value refused only with another (params.COMBINATIONS): the ESC loops unstable at the
+    # step; physics_rate 2000 makes the same gain stable.
+    (result,) = test_node.set_parameters(node, {'esc_kp': 3.0})
+    assert not result.successful and 'esc_kp, esc_ki, wheel_inertia' in result.reason
+    for name, value in (('physics_rate', 2000.0), ('esc_kp', 3.0), ('esc_kp', D['esc_kp']),
+                        ('physics_rate', D['physics_rate'])):
+        (result,) = test_node.set_parameters(node, {name: value})
+        assert result.successful, result.reason
     (result,) = test_node.set_parameters(node, {'mass': 20.0})
     assert result.successful
     assert test_node.get_parameters(node, ['mass'])['mass'] == 20.0
