@@ -38,7 +38,7 @@ from .params import BY_NAME, combination_refusals, for_node, SIM
 
 # The model's parameters: the sim's part of the schema, less what only its node uses.
 NAMES = tuple(p.name for p in for_node(SIM) if p.name not in (
-    'wheel_joint_names', 'command_timeout', 'publish_clock', 'real_time_factor'))
+    'wheel_joint_names', 'command_timeout', 'publish_clock', 'real_time_factor', 'robots'))
 
 
 class SimulatedBase:
@@ -61,6 +61,7 @@ class SimulatedBase:
         self.p = {}
         self._rng = None
         self.configure(**params)
+        self.pose.reset(*self.p['initial_pose'])  # where it starts on the floor
 
     # Parameters ------------------------------------------------------------------------
 

@@ -1,0 +1,444 @@
+"""
+A fleet of bases in one sim: the pure Fleet, the clock watch, and mecanum_sim with `robots`.
+
+The pure tests run the demo path through a Fleet and through lone SimulatedBase objects and
+compare them bit for bit; the process tests start the installed mecanum_sim with `robots`
+and check what a user sees: topics and frames per base, per-base values, one /clock, one
+status per base, and a fleet of one that gives the single sim's feedback bit for bit.
+"""
+
+import importlib.util
+import math
+import os
+import sys
+import time
+import types
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Twist
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from mecanum_base import params
+from mecanum_base.clock_watch import ClockWatch
+from mecanum_base.demo import PATH
+from mecanum_base.fleet import Fleet, PER_ROBOT, SHARED
+from mecanum_base.harness import CONFIG, diagnostics, LIB_DIR, SHARE_DIR, wait_until
+from mecanum_base.kinematics import MecanumKinematics
+from mecanum_base.launch_plan import fleet_plan, robot_names, Start
+from mecanum_base.odometry import yaw_of_quaternion
+from mecanum_base.params import BY_NAME
+from mecanum_base.ros_common import stamp_to_sec
+from mecanum_base.simulated_base import SimulatedBase
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+D = {name: p.default for name, p in BY_NAME.items()}
+KIN = MecanumKinematics(D['wheel_radius'], D['half_track_width'], D['half_wheelbase'])
+ROBOT_PARAMS = [
+    {'dynamics_model': 'roller_contact', 'friction_coefficient': 0.3},
+    {'dynamics_model': 'roller_contact', 'actual_wheel_radius_scale': [1.02, 1.0, 0.98, 1.0],
+     'initial_pose': [2.0, -1.0, 0.5]},
+    {'dynamics_model': 'rigid_body', 'mass': 14.0, 'esc_kp': 0.2},
+    {'dynamics_model': 'paper', 'encoder_ticks_per_rev': 4096, 'feedback_noise_std': 0.01},
+]
+
+
+def drive(step, periods, setpoint):
+    """Drive the demo path's first segments: setpoint(i, w) then step() once per period."""
+    for _, duration, twist in PATH[:4]:
+        setpoint(KIN.inverse(*twist))
+        for _ in range(int(round(duration * periods))):
+            yield step()
+
+
+def run_alone(params):
+    """Feedback of one SimulatedBase along the drive, a row per feedback period."""
+    base = SimulatedBase(**params)
+
+    def step():
+        base.advance()
+        q, qd, u = base.feedback()
+        return np.concatenate([q, qd, u, (base.pose.x, base.pose.y, base.pose.yaw),
+                               base.twist])
+    return np.array(list(drive(step, 100, base.set_setpoint)))
+
+
+def run_fleet(robots):
+    """Give the same for every base of a Fleet, stepped together: (periods, N, 18)."""
+    fleet = Fleet(robots)
+
+    def setpoint(w):
+        for i in range(len(fleet)):
+            fleet.set_setpoint(i, w)
+
+    def step():
+        fleet.advance()
+        fb = fleet.feedback()
+        return np.hstack([fb.positions, fb.velocities, fb.efforts, fleet.poses(),
+                          fleet.twists()])
+    return np.array(list(drive(step, 100, setpoint)))
+
+
+def test_a_fleet_of_one_is_the_base_alone_bit_for_bit():
+    for values in ROBOT_PARAMS:
+        alone, fleet = run_alone(values), run_fleet([values])
+        assert fleet.shape == (len(alone), 1, 18)
+        assert np.array_equal(fleet[:, 0], alone), values  # bit for bit, not approximately
+
+
+def test_each_base_of_a_fleet_moves_as_if_alone():
+    """No base touches another: each row is that base's own run, whatever the others do."""
+    fleet = run_fleet(ROBOT_PARAMS)
+    for i, values in enumerate(ROBOT_PARAMS):
+        assert np.array_equal(fleet[:, i], run_alone(values)), values
+    # and they did differ: the per-base values were each base's own
+    assert not np.array_equal(fleet[:, 0], fleet[:, 1])
+    assert fleet[0, 1, 12:15] == pytest.approx([2.0, -1.0, 0.5], abs=0.01)  # initial_pose
+
+
+def test_a_set_that_changes_nothing_rebuilds_nothing():
+    fleet = Fleet([{'dynamics_model': 'roller_contact'}])
+    base = fleet.bases[0]
+    model, body = base.M, base.body
+    assert fleet.configure(0, **{n: base.p[n] for n in PER_ROBOT + SHARED}) == []
+    assert base.M is model and base.body is body  # nothing rebuilt
+    base.set_setpoint(KIN.inverse(0.3, 0.1, 0.2))
+    for _ in range(20):
+        fleet.advance()
+    t, pose = fleet.time, (base.pose.x, base.pose.y)
+    assert fleet.configure(0, esc_kp=0.2) == ['esc_kp']
+    # the running model took the new gain; time, pose and motion carry on
+    assert base.p['esc_kp'] == 0.2 and fleet.time == t and (base.pose.x, base.pose.y) == pose
+    fleet.advance()
+    assert fleet.time == pytest.approx(t + 0.01, abs=1e-12)
+
+
+def test_the_bases_share_one_clock():
+    with pytest.raises(ValueError, match='physics_rate'):
+        Fleet([{}, {'physics_rate': 500.0}])
+    with pytest.raises(ValueError):
+        Fleet([])
+    fleet = Fleet([{}, {}])
+    assert fleet.configure_all(feedback_rate=50.0) == ['feedback_rate']
+    assert fleet.period_steps == 20 and all(b.period_steps == 20 for b in fleet.bases)
+
+
+# The clock watch ----------------------------------------------------------------------
+
+S = 1_000_000_000
+
+
+def test_a_clock_that_stands_still_for_the_timeout_has_stopped():
+    watch = ClockWatch(timeout_ns=S // 2)
+    assert not watch.update(ros_ns=0, steady_ns=0)
+    assert not watch.update(0, S // 2)             # exactly the timeout: not yet
+    assert watch.update(0, S // 2 + 1)
+    assert watch.stalled_for(S) == pytest.approx(1.0)
+    assert not watch.update(1, S)                  # it moved: not stopped any more
+    assert not ClockWatch(0).update(0, 100 * S)    # 0 disables
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.integers(1, 10 ** 9), st.integers(0, 10 ** 9 - 1)),
+                min_size=1, max_size=50))
+def test_a_clock_that_moves_never_stops(steps):
+    """However slowly or fast the ROS clock moves, as long as it moves within the timeout."""
+    watch, ros, steady = ClockWatch(S), 0, 0
+    for d_ros, d_steady in steps:
+        ros, steady = ros + d_ros, steady + d_steady
+        assert not watch.update(ros, steady)
+
+
+# mecanum_sim with robots ----------------------------------------------------------------
+
+def stamp(msg):
+    """Return a message's header stamp in seconds."""
+    return stamp_to_sec(msg.header.stamp)
+
+
+def _stream(pubs, w, seconds, rate=50.0):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        for pub in pubs:
+            pub.publish(Float64MultiArray(data=[float(x) for x in w]))
+        time.sleep(1.0 / rate)
+
+
+def test_a_fleet_has_topics_frames_values_and_a_status_per_base(launch, test_node, namespace):
+    names = ['robot1', 'robot2']
+    sim = launch('mecanum_sim', namespace=namespace, params={
+        'robots': names, 'publish_clock': True, 'real_time_factor': 2.0,
+        'robot2.initial_pose': [1.0, 2.0, math.pi / 2],
+        'robot2.actual_wheel_radius_scale': [1.1, 1.1, 1.1, 1.1], 'robot2.esc_kp': 0.1})
+    truth = {n: test_node.collect(Odometry, '%s/%s/ground_truth' % (namespace, n), depth=2000)
+             for n in names}
+    states = {n: test_node.collect(JointState, '%s/%s/wheel_states' % (namespace, n),
+                                   depth=2000) for n in names}
+    diags = test_node.collect(DiagnosticArray, '/diagnostics', depth=100)
+    clock = test_node.collect(ClockMsg, '/clock', depth=2000)
+    pubs = [test_node.publisher(Float64MultiArray, '%s/%s/wheel_commands' % (namespace, n))
+            for n in names]
+    assert all(test_node.wait_for_subscribers(p) for p in pubs), sim.output()
+    w = KIN.inverse(0.3, 0.0, 0.0)
+    _stream(pubs, w, 1.5)
+    assert sim.alive(), sim.output()
+    # one /clock for all, and it only goes forward
+    assert test_node.node.count_publishers('/clock') == 1
+    ticks = [stamp_to_sec(m.clock) for m in list(clock.messages)]
+    assert len(ticks) > 50 and ticks == sorted(ticks)
+    # each base's frames carry its name; robot2 starts where its initial_pose puts it
+    for n in names:
+        m = truth[n].last
+        assert (m.header.frame_id, m.child_frame_id) == (n + '/odom', n + '/base_link')
+        assert list(states[n].last.name) == D['wheel_joint_names']
+    first = {n: truth[n].messages[0].pose.pose for n in names}
+    assert (first['robot1'].position.x, first['robot1'].position.y) == pytest.approx(
+        (0.0, 0.0), abs=0.01)
+    assert (first['robot2'].position.x, first['robot2'].position.y) == pytest.approx(
+        (1.0, 2.0), abs=0.01)
+    o = first['robot2'].orientation
+    assert yaw_of_quaternion(o.x, o.y, o.z, o.w) == pytest.approx(math.pi / 2, abs=0.01)
+    # the same wheel speeds drive robot2 (wheels 10 % larger, turned 90 degrees) 10 % faster
+    # along its own x, which is the floor's y: the per-base value is its own
+    by_stamp = {stamp(m): m for m in list(truth['robot2'].messages)}
+    pairs = [(m, by_stamp[stamp(m)]) for m in list(truth['robot1'].messages)
+             if stamp(m) in by_stamp and m.twist.twist.linear.x > 0.25]
+    assert len(pairs) > 20, sim.output()
+    for m1, m2 in pairs:
+        v1, v2 = m1.twist.twist.linear.x, m2.twist.twist.linear.x
+        assert v2 == pytest.approx(1.1 * v1, rel=1e-6)
+    d1 = pairs[-1][0].pose.pose.position.x - first['robot1'].position.x
+    d2 = pairs[-1][1].pose.pose.position.y - first['robot2'].position.y
+    assert d2 == pytest.approx(1.1 * d1, rel=0.02) and d1 > 0.05
+    # a status of its own for each base, counting its own bad input
+    pubs[1].publish(Float64MultiArray(data=[1.0, 2.0]))
+    node = namespace + '/mecanum_sim'
+    got = diagnostics(diags, node + ': robot2', lambda v: v.get('bad_input_count') == 1,
+                      10.0)
+    assert got is not None, sim.output()
+    assert got['_level'] == DiagnosticStatus.WARN and got['bad_input.command_length'] == 1
+    one = diagnostics(diags, node + ': robot1', timeout=5.0)
+    assert one is not None and one['bad_input_count'] == 0
+    assert one['_level'] == DiagnosticStatus.OK
+    # a base's own value given at start-up is a parameter of the sim, settable at run time
+    (result,) = test_node.set_parameters(node, {'robot2.esc_kp': 0.2})
+    assert result.successful, result.reason
+    assert test_node.get_parameters(node, ['robot2.esc_kp', 'esc_kp']) == {
+        'robot2.esc_kp': 0.2, 'esc_kp': D['esc_kp']}
+    assert sim.alive(), sim.output()
+
+
+def test_a_fleet_of_one_gives_the_single_sims_feedback_bit_for_bit(
+        launch, test_node, namespace):
+    """
+    Both sims follow the test's /clock, so both step the same simulated periods.
+
+    The clock is held still while the command reaches both (so it takes effect at the same
+    simulated time in each), then stepped a feedback period at a time: the two runs are the
+    same computation, and every wheel_states and ground_truth must be equal, bit for bit.
+    """
+    params = {'use_sim_time': True, 'command_timeout': 60.0, 'dynamics_model': 'roller_contact',
+              'friction_coefficient': 0.3, 'encoder_ticks_per_rev': 2048,
+              'feedback_noise_std': 0.02, 'noise_seed': 7}
+    single = launch('mecanum_sim', namespace=namespace + '/single', params=params)
+    fleet = launch('mecanum_sim', namespace=namespace + '/fleet',
+                   params=dict(params, robots=['robot1']))
+    topics = {'single': namespace + '/single/', 'fleet': namespace + '/fleet/robot1/'}
+    states = {k: test_node.collect(JointState, t + 'wheel_states', depth=1000)
+              for k, t in topics.items()}
+    truth = {k: test_node.collect(Odometry, t + 'ground_truth', depth=1000)
+             for k, t in topics.items()}
+    commands = {k: test_node.publisher(Float64MultiArray, t + 'wheel_commands')
+                for k, t in topics.items()}
+    clock_pub = test_node.publisher(ClockMsg, '/clock')
+    assert test_node.wait_for_subscribers(clock_pub, n=2), (single.output(), fleet.output())
+    assert all(test_node.wait_for_subscribers(p) for p in commands.values())
+    t0 = 500.0
+    for _ in range(100):  # both anchor their time at t0 (the clock stands still meanwhile)
+        clock_pub.publish(ClockMsg(clock=Time(seconds=t0).to_msg()))
+        time.sleep(0.01)
+    w = KIN.inverse(0.4, 0.3, 0.8)
+    for pub in commands.values():
+        pub.publish(Float64MultiArray(data=w.tolist()))
+    time.sleep(1.0)  # delivered to both before the clock moves
+    period = 1.0 / D['feedback_rate']
+    n = 100
+    for i in range(1, n + 1):
+        clock_pub.publish(ClockMsg(clock=Time(nanoseconds=round((t0 + i * period) * 1e9))
+                                   .to_msg()))
+        time.sleep(0.005)
+    assert wait_until(lambda: all(len(c) >= n - 1 for c in states.values()), 10.0), \
+        (len(states['single']), len(states['fleet']), single.output(), fleet.output())
+    assert single.alive() and fleet.alive()
+    got = {k: {stamp(m): m for m in list(c.messages)} for k, c in states.items()}
+    common = sorted(set(got['single']) & set(got['fleet']))
+    assert len(common) >= n - 1
+    moving = 0
+    for t in common:
+        a, b = got['single'][t], got['fleet'][t]
+        assert (list(a.position), list(a.velocity), list(a.effort)) == (
+            list(b.position), list(b.velocity), list(b.effort)), t
+        moving += max(abs(v) for v in a.velocity) > 1.0
+    assert moving > n / 2  # the command took effect, in both
+    poses = {k: {stamp(m): m.pose.pose for m in list(c.messages)} for k, c in truth.items()}
+    for t in common:
+        a, b = poses['single'].get(t), poses['fleet'].get(t)
+        if a is not None and b is not None:
+            assert (a.position.x, a.position.y, a.orientation.z, a.orientation.w) == (
+                b.position.x, b.position.y, b.orientation.z, b.orientation.w), t
+
+
+# fleet.launch.py --------------------------------------------------------------------------
+
+FLEET_LAUNCH = os.path.join(SHARE_DIR, 'launch', 'fleet.launch.py')
+
+
+def test_the_plan_names_the_bases_and_gives_each_driver_its_namespace():
+    assert robot_names('3') == ['robot1', 'robot2', 'robot3']
+    for text in ('alpha,beta', '[alpha, beta]', "['alpha', 'beta']", 'alpha beta'):
+        assert robot_names('7', text) == ['alpha', 'beta']  # robots replaces count
+    with pytest.raises(ValueError):
+        robot_names('0')
+    sim, *drivers = fleet_plan('2', use_sim_time='true', real_time_factor='2')
+    assert sim == Start('mecanum_sim', '', {'robots': ['robot1', 'robot2'],
+                                            'use_sim_time': False, 'publish_clock': True,
+                                            'real_time_factor': 2.0})
+    assert drivers == [Start('mecanum_driver', n, {'use_sim_time': True, 'tf_frame_prefix': n})
+                       for n in ('robot1', 'robot2')]
+    sim, driver = fleet_plan('1', use_sim_time='false')
+    assert sim.params['publish_clock'] is False and driver.params['use_sim_time'] is False
+    # every value is one the node's schema takes
+    for start in fleet_plan('3'):
+        role = params.SIM if start.executable == 'mecanum_sim' else params.DRIVER
+        schema = {p.name: p for p in params.for_node(role)}
+        for name, value in start.params.items():
+            if name != 'use_sim_time':
+                assert schema[name].validate(value) is None, (name, value)
+
+
+class _Recorded:
+    """A stand-in for a launch action: it keeps what it was made with."""
+
+    def __init__(self, *args, **kwargs):
+        self.args, self.kwargs = args, kwargs
+
+
+class _Configuration(_Recorded):
+
+    def perform(self, context):
+        return context[self.args[0]]
+
+
+def _load_with_recording_stand_ins(monkeypatch):
+    """
+    Load the installed fleet.launch.py with the launch packages replaced by recorders.
+
+    The launch packages are not on PyPI: here the file's own code runs (its arguments, its
+    plan, its Node actions), and what it hands to launch is recorded, not launched.
+    """
+    modules = {name: types.ModuleType(name) for name in (
+        'launch', 'launch.actions', 'launch.substitutions', 'launch_ros', 'launch_ros.actions')}
+    modules['launch'].LaunchDescription = _Recorded
+    modules['launch.actions'].DeclareLaunchArgument = _Recorded
+    modules['launch.actions'].OpaqueFunction = _Recorded
+    modules['launch.substitutions'].LaunchConfiguration = _Configuration
+    modules['launch_ros.actions'].Node = _Recorded
+    for name, module in modules.items():
+        monkeypatch.setitem(sys.modules, name, module)
+    monkeypatch.setattr(sys, 'dont_write_bytecode', True)  # no __pycache__ in share/
+    # as in a sourced ROS environment: the ament index of this install
+    monkeypatch.setenv('AMENT_PREFIX_PATH', sys.prefix)
+    spec = importlib.util.spec_from_file_location('fleet_launch', FLEET_LAUNCH)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize('given', [{}, {'count': '3', 'real_time_factor': '2.5'},
+                                   {'robots': '[alpha, beta]', 'use_sim_time': 'false'}])
+def test_the_launch_file_starts_the_plan(monkeypatch, given):
+    """Each node of generate_launch_description is a Start of the plan, with the params file."""
+    module = _load_with_recording_stand_ins(monkeypatch)
+    description = module.generate_launch_description()
+    (entities,) = description.args
+    values = {}
+    for e in entities[:-1]:
+        (name,) = e.args
+        assert e.kwargs['description'].strip(), name
+        values[name] = e.kwargs['default_value']
+    assert os.path.samefile(values['params_file'], CONFIG)
+    assert set(values) == {'count', 'robots', 'use_sim_time', 'real_time_factor',
+                           'params_file'}
+    values.update(given)
+    nodes = entities[-1].kwargs['function'](values)
+    plan = fleet_plan(values['count'], values['robots'], values['use_sim_time'],
+                      values['real_time_factor'])
+    assert len(nodes) == len(plan)
+    for node, start in zip(nodes, plan):
+        assert node.kwargs == {
+            'package': 'mecanum_base', 'executable': start.executable,
+            'name': start.executable, 'namespace': start.namespace, 'output': 'screen',
+            'parameters': [values['params_file'], start.params]}
+        assert os.access(os.path.join(LIB_DIR, start.executable), os.X_OK)
+
+
+def test_the_launch_file_with_the_real_launch_packages():
+    """Where ROS 2 is installed: the real launch builds the same nodes (skipped without it)."""
+    pytest.importorskip('launch_ros', reason='the launch packages are not on PyPI: this '
+                        'needs a ROS 2 install; the test above runs the file without them')
+    import launch
+    sys.dont_write_bytecode = True
+    spec = importlib.util.spec_from_file_location('fleet_launch_real', FLEET_LAUNCH)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    description = module.generate_launch_description()
+    context = launch.LaunchContext()
+    context.launch_configurations['count'] = '3'
+    opaque = None
+    for entity in description.entities:
+        if isinstance(entity, launch.actions.DeclareLaunchArgument):
+            entity.execute(context)
+        else:
+            opaque = entity
+    nodes = opaque.execute(context)
+    assert len(nodes) == 4
+
+
+def test_the_fleet_comes_up_as_the_launch_file_starts_it(launch, test_node, namespace):
+    """
+    What `ros2 launch mecanum_base fleet.launch.py count:=2` starts, started here.
+
+    Each Start of the plan as a process (under the test's namespace, as a pushed namespace
+    would put it), with the installed parameter file: a cmd_vel to robot2 moves robot2,
+    in its frames, on the sim's one /clock, and robot1 stays where it is.
+    """
+    started = []
+    for start in fleet_plan('2'):
+        ns = namespace + ('/' + start.namespace if start.namespace else '')
+        started.append(launch(start.executable, namespace=ns, params=start.params))
+    odom = {n: test_node.collect(Odometry, '%s/%s/odom' % (namespace, n), depth=1000)
+            for n in ('robot1', 'robot2')}
+    truth = test_node.collect(Odometry, namespace + '/robot2/ground_truth', depth=1000)
+    pub = test_node.publisher(Twist, namespace + '/robot2/cmd_vel')
+    assert test_node.wait_for_subscribers(pub), [p.output() for p in started]
+    cmd = Twist()
+    cmd.linear.y = 0.2
+    end = time.monotonic() + 2.0
+    while time.monotonic() < end:
+        pub.publish(cmd)
+        time.sleep(0.05)
+    logs = [p.output() for p in started]
+    assert all(p.alive() for p in started), logs
+    moved = odom['robot2'].wait_for(lambda m: m.pose.pose.position.y > 0.01)
+    assert moved is not None, logs
+    assert (moved.header.frame_id, moved.child_frame_id) == ('robot2/odom', 'robot2/base_link')
+    gt = truth.wait_for(lambda m: m.pose.pose.position.y > 0.01)
+    assert gt is not None and gt.header.frame_id == 'robot2/odom'
+    still = odom['robot1'].last
+    assert still is not None and abs(still.pose.pose.position.y) < 1e-6, logs
+    assert test_node.node.count_publishers('/clock') == 1
