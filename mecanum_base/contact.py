@@ -12,9 +12,11 @@ Generalized velocity (7):  nu = (vx, vy, wz, w1, w2, w3, w4): the centre of mass
 when the wheel alone would push forward). Mass matrix Mg = diag(m, m, Iz, Iw, Iw, Iw, Iw):
 the paper's kinetic energy (eq. 12), with Iz taken about the centre of mass.
 
-Contact. Wheel i's rollers turn freely about their own axles; at the floor, a roller's axis
-lies along s_i (unit, in the floor plane) and it rolls freely across, along t_i = z x s_i:
-    s_1 = s_3 = (1, 1)/sqrt2,   s_2 = s_4 = (1, -1)/sqrt2     (45 deg rollers, as J(alpha))
+Contact. Wheel i's rollers turn about their own axles; at the floor, a roller's axis lies
+along s_i (unit, in the floor plane) at the angle alpha_i from the wheel's axle
+(actual_roller_angle), and it rolls across, along t_i = z x s_i:
+    s_1 = s_3 = (sin a, cos a),   s_2 = s_4 = (sin a, -cos a)
+(at 45 deg (1, 1)/sqrt2 and (1, -1)/sqrt2, as J(alpha) of the paper).
 The velocity of the wheel's material at the contact relative to the floor is
     v_c,i = (vx, vy) + wz z x (p_i - c) - r_i w_i x_hat          (r_i the true radius)
 and its two components are
@@ -23,9 +25,10 @@ and its two components are
 W and T (7 x 4) are constant in base_link. With c = 0 and r_i = r, sqrt2 sigma = r J v - r w,
 so sigma = 0 is the paper's inverse kinematics (eq. 4-7) as a constraint.
 
-Forces (the floor on the wheel material at the contact, so on body and wheel):
-    friction along s_i, lambda_i, |lambda_i| <= mu N_i     (friction_coefficient)
-    rolling resistance along t_i, f_i = -c_rr N_i sat(rho_i / v_roll)   (rolling_resistance)
+Forces (the floor on the wheel material at the contact, so on body and wheel), both dry
+friction, set-valued where the speed is zero:
+    along s_i, lambda_i, |lambda_i| <= mu N_i; against sigma_i where it slides (friction_coefficient)
+    along t_i, phi_i, |phi_i| <= c_rr N_i; against rho_i where it rolls (rolling_resistance)
 and at the wheel axles the ESC torques u and the viscous D_M w (eq. 17's D_M). The equations
 of motion in these body-fixed velocities are Newton-Euler about the centre of mass:
     m (vdot + wz z x v) = sum of forces,   Iz wzdot = sum of moments about c,
@@ -43,25 +46,32 @@ a = the centre of mass's acceleration (inertial, in base_link axes) of the step 
 Time step h (velocity level, semi-implicit; the impulse method of rigid-body simulators):
  1. the frame turns by wz h: the body's velocity is turned by -wz h exactly (this is the
     centripetal term, integrated without changing |v|; it does no work);
- 2. nu* = nu + h Mg^-1 Q, Q the ESC torques, viscous friction and rolling resistance;
- 3. contact impulses Lambda (4 unknowns): nu+ = nu* + Mg^-1 W Lambda with
-    sigma+ = W^T nu+ = sigma* + A Lambda,  A = W^T Mg^-1 W (the Delassus matrix, constant),
-    and Coulomb's law per contact: |Lambda_i| <= mu N_i h; |Lambda_i| < mu N_i h -> sigma+_i = 0
-    (stick), Lambda_i = -+ mu N_i h -> sigma+_i has the opposite sign (slide): a
-    box-constrained convex QP, min 1/2 L^T A L + sigma*^T L.
-    rigid_body: no bound, Lambda = -A^-1 sigma* (the Mg-orthogonal projection of nu* onto
-    sigma = 0). roller_contact: the same while no bound is reached, so it equals rigid_body
-    exactly then; else the box QP (`BoxSolver`).
+ 2. nu* = Mt^-1 (Mg nu + h Q), Q the ESC torques; Mt = Mg + h diag(0, 0, 0, d, d, d, d):
+    viscous friction implicit (backward Euler on D_M w, which only takes energy out);
+ 3. contact impulses, both kinds together, x = (Lambda, Phi): nu+ = nu* + Mt^-1 C x with
+    C = [W T] (W alone without rolling resistance), and per contact
+    |Lambda_i| <= mu N_i h, |Phi_i| <= c_rr N_i h; inside a bound its speed (sigma+_i,
+    rho+_i) is zero, at a bound the speed is opposite to the impulse: the convex box QP
+    min 1/2 |y* + J x|^2, y = Mt^(1/2) nu, J = Mt^(-1/2) C (`BoxSolver`, solved exactly
+    by an active set on projections). rigid_body: Lambda has no bound (sigma+ = 0, the
+    Mt-orthogonal projection of nu* onto the constraint); roller_contact with a huge mu is
+    therefore rigid_body exactly. With rolling resistance C has rank 6 (an axle's two
+    wheels squeezing sideways against each other move nothing): the impulses are then not
+    unique, the motion is.
  4. the pose and the wheel angles move with nu+ (the pose of base_link, whose twist is
     (v - wz z x c, wz)).
-The friction impulses only take energy out: 1/2 |nu+|^2_Mg - 1/2 |nu*|^2_Mg =
-Lambda . sigma+ - 1/2 Lambda^T A Lambda <= 0, since Lambda_i sigma+_i <= 0 at each contact.
+The impulses only take energy out: nu+^T Mg (nu+ - nu_rot) = -h d |w+|^2 + x . C^T nu+ <= 0,
+since each impulse is zero or opposite its speed, so 1/2 |nu+|^2_Mg <= 1/2 |nu_rot|^2_Mg.
 
-Reduced form (the fast path). While all contacts stick, nu = E v, v = (vx, vy, wz),
-E = [I; G], G (4 x 3) the wheel speeds of a rolling body (w = G v; with c = 0 and r_i = r,
-G = J of eq. 4-7). Then step 3 is v+ = v + M_v^-1 (Mb (v_rot - v) + h E^T Q), M_v = E^T Mg E
-= Mb + Iw G^T G: eq. 17 on the range of J plus the centripetal term (simulated_base's
-`_stick_steps` runs it in scalar Python).
+Reduced forms (the fast paths; `ReducedForm`, simulated_base's `_rolling_steps` and
+`_fixed_steps`). While no roller slides along its axis, nu = E v, v = (vx, vy, wz),
+E = [I; G], G (4 x 3) the wheel speeds of a rolling body (w = G v; with c = 0, r_i = r and
+45 deg, G = J of eq. 4-7). If every roller rolls, each Phi_i is at its bound against its
+rolling, and step 3 is v+ = v + M_v^-1 (Mb (v_rot - v) + h (H^T f + G^T (u - d w))),
+M_v = E^T Mt E = Mb + (Iw + h d) G^T G: eq. 17 on the range of J plus the centripetal term
+and rolling resistance. If no roller rolls or slides, the base rolls straight, vy = wz = 0,
+w_i = vx / r_i. Each fast step checks that its mode still holds (a bound, a sign); the
+first step that does not takes the general solve.
 """
 
 import itertools

@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 import math
 from typing import Callable, Optional, Tuple
 
+import numpy as np
+
 DRIVER = 'driver'
 SIM = 'sim'
 BOTH = frozenset((DRIVER, SIM))
@@ -379,19 +381,30 @@ def paper_has_45_degree_rollers(p):
 
 
 def body_ill_conditioned(p):
-    """Why the body models cannot step these parameters accurately, or None (contact.py)."""
+    """
+    Why the model cannot step these parameters accurately, or None.
+
+    Every model: the paper's inertia matrix M (eq. 15-16, whose smallest eigenvalue is Iw,
+    the null mode); the body models also their inertia on the rolling constraint and their
+    contacts' Delassus matrix (contact.reduced_inertia_condition). Each Jacobi-scaled
+    condition number at most contact.MAX_CONDITION.
+    """
     from .contact import MAX_CONDITION, reduced_inertia_condition
-    if p['dynamics_model'] == 'paper':
-        return None
-    cond = reduced_inertia_condition(*(p[n] for n in BODY_INERTIA))
+    from .dynamics import mass_matrix
+    M = mass_matrix(*(p[n] for n in BODY_INERTIA[:6]))
+    d = [M[i][i] ** -0.5 for i in range(4)]
+    eig = np.linalg.eigvalsh([[M[i][j] * d[i] * d[j] for j in range(4)] for i in range(4)])
+    cond = float(eig[-1] / eig[0]) if eig[0] > 0 else math.inf
+    if p['dynamics_model'] != 'paper':
+        cond = max(cond, reduced_inertia_condition(*(p[n] for n in BODY_INERTIA)))
     if cond <= MAX_CONDITION:
         return None
-    return ('the body on its wheels is too ill-conditioned to step in double precision '
-            '(condition %.3g of its inertia on the rolling constraint, at most %g): too little '
-            'inertia about the centre of mass for the wheels, or the centre far from them'
-            % (cond, MAX_CONDITION))
+    return ('the base is too ill-conditioned to step in double precision (condition %.3g of '
+            'its inertia, at most %g): too little inertia of the wheels, or about the centre '
+            'of mass, for the rest, or the centre far from the wheels' % (cond, MAX_CONDITION))
 
 
+# (mass_matrix's arguments first)
 BODY_INERTIA = ('mass', 'inertia_z', 'wheel_inertia', 'wheel_radius', 'half_track_width',
                 'half_wheelbase', 'center_of_mass', 'actual_wheel_radius_scale',
                 'actual_roller_angle')
@@ -405,20 +418,27 @@ COMBINATIONS = (
 )
 
 
-def combination_refusals(values, role):
+def combinations(role, touching=None):
+    """List the role's cross-parameter checks (names, check), those naming one of touching."""
+    return [(names, check) for names, check in COMBINATIONS
+            if all(role in BY_NAME[n].nodes for n in names)
+            and (touching is None or not touching.isdisjoint(names))]
+
+
+def combination_refusals(values, role, touching=None):
     """
     Return the refusals of the cross-parameter checks of a role's {name: value}.
 
-    All of them, as (names, text); the text in one wording with `refusal`: the names, their
+    All of them (or those naming one of touching: values needs only their names), as
+    (names, text); the text in one wording with `refusal`: the names, their
     values, the reason.
     """
     out = []
-    for names, check in COMBINATIONS:
-        if all(role in BY_NAME[n].nodes for n in names):
-            reason = check(values)
-            if reason is not None:
-                out.append((names, refusal(', '.join(names), tuple(values[n] for n in names),
-                                           reason)))
+    for names, check in combinations(role, touching):
+        reason = check(values)
+        if reason is not None:
+            out.append((names, refusal(', '.join(names), tuple(values[n] for n in names),
+                                       reason)))
     return out
 
 

@@ -11,7 +11,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 from rclpy.parameter import Parameter
 
-from .params import BY_NAME, combination_refusals, for_node, refusal
+from .params import BY_NAME, combination_refusals, combinations, for_node, refusal
 
 _READ_ONLY = ('use_stamped_cmd_vel', 'publish_clock', 'robots', 'initial_pose')
 
@@ -72,7 +72,7 @@ def declare_schema(node, role, on_change, scopes=lambda values: {}):
     overrides = getattr(node, '_parameter_overrides', {})  # rclpy keeps --ros-args -p here
     known = {spec.name: spec for spec in for_node(role)}  # full name -> schema entry
     base = dict(known)
-    prefixes = []
+    prefixes, declared = [], []
     _check_overrides(logger, overrides, known)
     # Run time: rclpy checks a value's type and range against the descriptor before the
     # on-set callback sees it, in words of its own. So the schema's check runs first, here;
@@ -92,16 +92,18 @@ def declare_schema(node, role, on_change, scopes=lambda values: {}):
                     pending[p.name] = refusal(p.name, p.value, reason)
                     p = node.get_parameter(p.name)
             out.append(p)
-        if all(node.has_parameter(name) for name in base):  # the checks across parameters
-            current = {name: _value(node, name) for name in known if node.has_parameter(name)}
-            current.update((p.name, p.value) for p in out if p.name in current)
-            for prefix in [''] + prefixes:
-                for names, text in combination_refusals(_effective(current, base, prefix),
-                                                        role):
-                    for i, p in enumerate(out):
-                        if p.name in {prefix + n for n in names} and p.name not in pending:
-                            pending[p.name] = text
-                            out[i] = node.get_parameter(p.name)
+        set_now = {p.name: p.value for p in out}
+        for prefix in [''] + prefixes:  # the checks across parameters, those it touches
+            touching = {n for n in base if prefix + n in set_now}
+            needed = {n for names, _ in combinations(role, touching) for n in names}
+            if not needed or not declared:
+                continue
+            values = {n: _current(node, set_now, prefix, n) for n in needed}
+            for names, text in combination_refusals(values, role, touching):
+                for i, p in enumerate(out):
+                    if p.name in {prefix + n for n in names} and p.name not in pending:
+                        pending[p.name] = text
+                        out[i] = node.get_parameter(p.name)
         return out
 
     def on_set(parameters):
@@ -134,6 +136,7 @@ def declare_schema(node, role, on_change, scopes=lambda values: {}):
         node.declare_parameter(name, spec.default, _descriptor(spec))
         values[name] = _value(node, name)
     prefixes.extend(prefix + '.' for prefix in scoped_prefixes)
+    declared.append(True)
     refused = [text for prefix in [''] + prefixes
                for _, text in combination_refusals(_effective(values, base, prefix), role)]
     for text in refused:
@@ -162,8 +165,18 @@ def unknown_overrides(node, overrides, prefixes=()):
                   and not any(name.startswith(p + '.') for p in prefixes))
 
 
+def _current(node, set_now, prefix, name):
+    """Return what one base would run with after a set: its own value, else the role's."""
+    for full in (prefix + name, name):
+        if full in set_now:
+            return set_now[full]
+        if node.has_parameter(full):
+            return _value(node, full)
+    return BY_NAME[name].default
+
+
 def _effective(values, base, prefix):
-    """The values one base runs with: the role's, and those under prefix ('robot2.') over them."""
+    """Return the values one base runs with: the role's, those under prefix ('robot2.') first."""
     return {name: values.get(prefix + name, values[name]) for name in base}
 
 

@@ -66,7 +66,7 @@ def test_a_refused_start_up_combination_stops_the_sim(launch, test_node, namespa
     assert proc.proc.returncode == 1, proc.output()
     out = proc.output()
     assert 'parameter esc_kp, esc_ki, wheel_inertia, viscous_friction, physics_rate, ' \
-        'dynamics_model: (5.0, 1.0, 0.001, 0.01, 100.0, \'paper\') refused, the ESC loop is ' \
+        "dynamics_model: (5.0, 1.0, 0.001, 0.01, 100.0, 'paper') refused, the ESC loop is " \
         'unstable' in out, out
     assert '; not starting' in out and 'Traceback' not in out, out
     assert len(wheels) == 0
