@@ -27,8 +27,8 @@ so sigma = 0 is the paper's inverse kinematics (eq. 4-7) as a constraint.
 
 Forces (the floor on the wheel material at the contact, so on body and wheel), both dry
 friction, set-valued where the speed is zero:
-    along s_i, lambda_i, |lambda_i| <= mu N_i; against sigma_i where it slides (friction_coefficient)
-    along t_i, phi_i, |phi_i| <= c_rr N_i; against rho_i where it rolls (rolling_resistance)
+    along s_i, lambda_i, |lambda_i| <= mu N_i, against sigma_i if it slides (friction_coefficient)
+    along t_i, phi_i, |phi_i| <= c_rr N_i, against rho_i if it rolls (rolling_resistance)
 and at the wheel axles the ESC torques u and the viscous D_M w (eq. 17's D_M). The equations
 of motion in these body-fixed velocities are Newton-Euler about the centre of mass:
     m (vdot + wz z x v) = sum of forces,   Iz wzdot = sum of moments about c,
