@@ -8,6 +8,7 @@ the odometry error of the demo's path (not the calibration routine) at least ten
 the fit from the run's recording is the live fit to round-off.
 """
 
+import math
 import os
 import re
 import signal
@@ -152,9 +153,9 @@ needs_sim = pytest.mark.skipif(
     reason='the sim has no actual_wheel_radius_scale / dynamics_model rigid_body yet')
 
 
-def _demo_path_error(launch, test_node, ns, driver_args=()):
+def _demo_path_error(launch, test_node, ns, driver_args=(), sim_params=SIM):
     """Drive the demo's path on a fresh sim and driver; final odometry error, m."""
-    sim = launch('mecanum_sim', namespace=ns, params=SIM)
+    sim = launch('mecanum_sim', namespace=ns, params=sim_params)
     driver = launch('mecanum_driver', namespace=ns, params=DRIVER, extra_args=driver_args)
     odom = test_node.collect(Odometry, ns + '/odom', depth=10000)
     truth = test_node.collect(Odometry, ns + '/ground_truth', depth=10000)
@@ -186,11 +187,21 @@ def _demo_path_error(launch, test_node, ns, driver_args=()):
     return float(np.hypot(p.x - t.x, p.y - t.y)), float(np.max(np.diff(stamps)))
 
 
+# The rollers' effective angle (docs/simulation.md): sideways tan(alpha) of the nominal,
+# rotation (a + b) / (a + b cot(alpha)); on rigid_body the calibrated model exactly.
+ALPHA = 40.0
+ROLLERS = dict(SIM, actual_roller_angle=[ALPHA])
+ROLLER_SCALES = [math.tan(math.radians(ALPHA)), (D['half_track_width'] + D['half_wheelbase']) / (
+    D['half_track_width'] + D['half_wheelbase'] / math.tan(math.radians(ALPHA)))]
+
+
 @needs_sim
+@pytest.mark.parametrize('sim_params, scales', [(SIM, [1.0, 1.0]), (ROLLERS, ROLLER_SCALES)],
+                         ids=['radii', 'radii_and_roller_angle'])
 def test_end_to_end_live_calibration_cuts_the_demo_path_error_tenfold(
-        tmp_path, launch, test_node, namespace):
+        tmp_path, launch, test_node, namespace, sim_params, scales):
     ns = namespace + '_cal'
-    sim = launch('mecanum_sim', namespace=ns, params=SIM)
+    sim = launch('mecanum_sim', namespace=ns, params=sim_params)
     driver = launch('mecanum_driver', namespace=ns, params=DRIVER)
     out, record = tmp_path / 'calibration.yaml', tmp_path / 'run.mcap'
     code, text = calibrate('--reference', 'ground_truth', '--yes', '--output', out,
@@ -209,7 +220,7 @@ def test_end_to_end_live_calibration_cuts_the_demo_path_error_tenfold(
     # over metres of path, a relative 5e-5 (and 1 mm, 1e-3 relative, with lost feedback);
     # the factors are ratios of such displacements: 1e-4.
     np.testing.assert_allclose(live[:4], SIM['actual_wheel_radius_scale'], atol=1e-4)
-    np.testing.assert_allclose(live[4:], [1.0, 1.0], atol=1e-4)
+    np.testing.assert_allclose(live[4:], scales, atol=1e-4)
 
     # Offline from the run's recording: the same messages, so the same fit to round-off.
     again = tmp_path / 'again.yaml'
@@ -217,9 +228,10 @@ def test_end_to_end_live_calibration_cuts_the_demo_path_error_tenfold(
     assert code == 0, text
     np.testing.assert_allclose(_factors(again), live, rtol=0, atol=1e-12)
 
-    before, gap0 = _demo_path_error(launch, test_node, namespace + '_before')
+    before, gap0 = _demo_path_error(launch, test_node, namespace + '_before',
+                                    sim_params=sim_params)
     after, gap1 = _demo_path_error(launch, test_node, namespace + '_after',
-                                   ['--params-file', str(out)])
+                                   ['--params-file', str(out)], sim_params)
     report = ('fit %s; demo path, final odometry error: %.3f mm nominal, %.4f mm calibrated '
               '(longest odometry interval %.3f s, %.3f s)' % (
                   live.tolist(), before * 1e3, after * 1e3, gap0, gap1))
