@@ -346,56 +346,68 @@ class SimulatedBase:
         """
         body, h, f = self.body, self.h, self.body.reduced
         kp, ki_h, tmax = self._esc_gains
-        inv_r, iw, d, arm, axes = f.inv_r, f.iw, f.d, f.arm_y, f.axes
+        k1, k2, k3, k4 = f.inv_r
+        iw, d, transfer, m_fixed, m_fixed_h = f.iw, f.d, f.transfer, f.m_fixed, f.m_fixed_h
+        n01, n02, n03, n04 = f.n0
+        nx1, nx2, nx3, nx4 = f.n_ax
+        axes, arm, track = f.axes, f.arm_y, f.track
         cap_s = f.mu * h if f.mu is not None else math.inf
         cap_t = f.c_rr * h
-        sp, z = self.setpoint.tolist(), self.z.tolist()
+        s1, s2, s3, s4 = self.setpoint.tolist()
+        z1, z2, z3, z4 = self.z.tolist()
         vx, ax = float(body.nu[0]), float(body.accel[0])
         N = body.loads((ax, 0.0)).tolist()
         integrate = self.pose.integrate
-        sw, u_done, done = [0.0] * 4, self.u, 0
+        sw, u_done, done = 0.0, self.u, 0
         while done < n:
-            w = [vx * k for k in inv_r]
-            e = [a - b for a, b in zip(sp, w)]
-            y = [zi + ki_h * ei for zi, ei in zip(z, e)]
-            u = [kp * ei + yi for ei, yi in zip(e, y)]
-            if not all(-tmax <= ui <= tmax for ui in u):
+            w1, w2, w3, w4 = vx * k1, vx * k2, vx * k3, vx * k4
+            e1, e2, e3, e4 = s1 - w1, s2 - w2, s3 - w3, s4 - w4
+            y1, y2, y3, y4 = z1 + ki_h * e1, z2 + ki_h * e2, z3 + ki_h * e3, z4 + ki_h * e4
+            u1, u2, u3, u4 = kp * e1 + y1, kp * e2 + y2, kp * e3 + y3, kp * e4 + y4
+            if not (-tmax <= u1 <= tmax and -tmax <= u2 <= tmax and -tmax <= u3 <= tmax
+                    and -tmax <= u4 <= tmax):
                 break
-            if f.transfer:
-                N = body.loads((ax, 0.0)).tolist()
-            nvx = (f.m_fixed * vx + h * sum(ui * k for ui, k in zip(u, inv_r))) / f.m_fixed_h
-            wn = [nvx * k for k in inv_r]
-            fx = [(iw * (wi - wni) + h * (ui - d * wni)) * k
-                  for wi, wni, ui, k in zip(w, wn, u, inv_r)]
-            lo, hi = [], []
-            for (sx, sy), Fx, Ni in zip(axes, fx, N):
+            if transfer:  # loads from the last step's acceleration (= body.loads())
+                N = [n01 + nx1 * ax, n02 + nx2 * ax, n03 + nx3 * ax, n04 + nx4 * ax]
+                if min(N) < 0.0:
+                    N = body.loads((ax, 0.0)).tolist()
+            nvx = (m_fixed * vx + h * (u1 * k1 + u2 * k2 + u3 * k3 + u4 * k4)) / m_fixed_h
+            wn = (nvx * k1, nvx * k2, nvx * k3, nvx * k4)
+            ok, lo_sum, hi_sum = True, [0.0, 0.0], [0.0, 0.0]
+            moment = 0.0
+            for i, (wi, wni, ui, ki, (sx, sy), Ni) in enumerate(zip(
+                    (w1, w2, w3, w4), wn, (u1, u2, u3, u4), (k1, k2, k3, k4), axes, N)):
+                Fx = (iw * (wi - wni) + h * (ui - d * wni)) * ki
+                moment += arm[i] * Fx
                 # |t . F| = |-sy Fx + sx Fy| <= c_rr N h;  |s . F| = |sx Fx + sy Fy| <= mu N h
-                a, b = (sy * Fx - cap_t * Ni) / sx, (sy * Fx + cap_t * Ni) / sx
+                lo, hi = (sy * Fx - cap_t * Ni) / sx, (sy * Fx + cap_t * Ni) / sx
                 if sy != 0.0 and cap_s < math.inf:
                     c1, c2 = (-cap_s * Ni - sx * Fx) / sy, (cap_s * Ni - sx * Fx) / sy
-                    a, b = max(a, min(c1, c2)), min(b, max(c1, c2))
+                    lo, hi = max(lo, min(c1, c2)), min(hi, max(c1, c2))
                 elif abs(sx * Fx) > cap_s * Ni:
-                    a, b = 1.0, -1.0
-                lo.append(a)
-                hi.append(b)
-            front = sum(ai * Fx for ai, Fx in zip(arm, fx)) / f.track
-            if not (lo[0] <= hi[0] and lo[1] <= hi[1] and lo[2] <= hi[2] and lo[3] <= hi[3]
-                    and lo[0] + lo[1] <= front <= hi[0] + hi[1]
-                    and lo[2] + lo[3] <= -front <= hi[2] + hi[3]):
+                    ok = False
+                if lo > hi:
+                    ok = False
+                lo_sum[i // 2] += lo
+                hi_sum[i // 2] += hi
+            front = moment / track
+            if not (ok and lo_sum[0] <= front <= hi_sum[0] and lo_sum[1] <= -front <= hi_sum[1]):
                 break  # a roller would slide or roll: the general step solves it
             ax = (nvx - vx) / h
-            vx, z, u_done, w_done = nvx, y, u, wn
+            vx, u_done, w_done = nvx, (u1, u2, u3, u4), wn
+            z1, z2, z3, z4 = y1, y2, y3, y4
             integrate(vx * h, 0.0, 0.0)
-            sw = [a + b for a, b in zip(sw, wn)]
+            sw += nvx
             done += 1
         if done:
-            self._fast_done(done, [vx, 0.0, 0.0] + w_done, (ax, 0.0), sw, z, u_done)
+            self._fast_done(done, (vx, 0.0, 0.0) + w_done, (ax, 0.0),
+                            (sw * k1, sw * k2, sw * k3, sw * k4), (z1, z2, z3, z4), u_done)
         return done
 
     def _fast_done(self, done, nu, accel, wheel_sums, z, u):
         """Hand the state of `done` fast-path steps back: the body, wheels, ESCs."""
         body = self.body
-        body.nu[:] = nu
+        body.nu[:] = tuple(nu)
         body.accel[:] = accel
         self.qd = body.nu[3:].copy()
         self.q = self.q + self.h * np.array(wheel_sums)
