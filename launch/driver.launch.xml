@@ -21,8 +21,9 @@
         namespace="$(var namespace)" output="screen">
     <param from="$(var params_file)"/>
     <!-- The calibration after the main file, so its values win; without one, the main file
-         again (the same values): launch has no condition on a <param>. -->
-    <param from="$(if $(equals '$(var calibration_file)' '') $(var params_file) $(var calibration_file))"/>
+         again (the same values): launch has no condition on a <param>. ('_' before both
+         sides: launch's parser reads an empty quoted argument '' as the text "[]".) -->
+    <param from="$(if $(equals '_$(var calibration_file)' '_') $(var params_file) $(var calibration_file))"/>
     <param name="use_sim_time" value="$(var use_sim_time)"/>
     <!-- The trailing '/' keeps the value a string when the prefix is empty (launch reads a
          value as YAML and refuses an empty one); the node reads '/' as no prefix. -->

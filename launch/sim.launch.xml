@@ -37,8 +37,9 @@
         namespace="$(var namespace)" output="screen">
     <param from="$(var params_file)"/>
     <!-- The calibration after the main file, so its values win; without one, the main file
-         again (the same values): launch has no condition on a <param>. -->
-    <param from="$(if $(equals '$(var calibration_file)' '') $(var params_file) $(var calibration_file))"/>
+         again (the same values): launch has no condition on a <param>. ('_' before both
+         sides: launch's parser reads an empty quoted argument '' as the text "[]".) -->
+    <param from="$(if $(equals '_$(var calibration_file)' '_') $(var params_file) $(var calibration_file))"/>
     <param name="use_sim_time" value="$(var use_sim_time)"/>
     <param name="tf_frame_prefix" value="$(var tf_frame_prefix)/"/>
   </node>

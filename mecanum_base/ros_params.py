@@ -7,6 +7,8 @@ at start-up and is refused with the schema's reason at run time; an override it 
 know (a typo) is warned about, naming it.
 """
 
+from array import array
+
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.parameter import Parameter
@@ -92,7 +94,9 @@ def declare_schema(node, role, on_change, scopes=lambda values: {}):
         for p in parameters:
             text = pending.pop(p.name, None)
             if text is not None:
-                logger.warning(text + '; keeping %r' % node.get_parameter(p.name).value)
+                kept = node.get_parameter(p.name).value
+                kept = kept.tolist() if isinstance(kept, array) else kept  # as the user wrote it
+                logger.warning(text + '; keeping %r' % (kept,))
                 return SetParametersResult(successful=False, reason=text)
         return SetParametersResult(successful=True)
 

@@ -13,6 +13,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from mecanum_base.kinematics import (desaturate, MecanumKinematics, NULL_DIRECTION,
                                      paper_to_ros, ros_to_paper)
+from mecanum_base.params import SCALE_RANGE
 import numpy as np
 import pytest
 
@@ -198,7 +199,7 @@ def test_bad_geometry_refused(r, a, b):
 
 
 # Calibrated kinematics: effective radii, lateral and rotation factors.
-factor = st.floats(0.5, 2.0)  # params.SCALE_RANGE
+factor = st.floats(*SCALE_RANGE)
 factors = st.tuples(st.tuples(factor, factor, factor, factor), factor, factor)
 
 

@@ -67,7 +67,9 @@ def _template(text, values, stop):
             out += value
         elif text[0] == "'" and stop:
             end = text.index("'", 1)
-            inner, rest = _template(text[1:end], values, stop='')
+            # launch's parser reads an empty quoted argument '' as the text '[]' (so the
+            # files never compare with '')
+            inner, rest = _template(text[1:end], values, stop='') if end > 1 else ('[]', '')
             out, text = out + inner, text[end + 1:]
         else:
             out, text = out + text[0], text[1:]
