@@ -24,6 +24,7 @@ executables = {
     'mecanum_sim': 'mecanum_base.sim_node:main',
     'mecanum_demo': 'mecanum_base.demo:main',
     'mecanum_calibrate': 'mecanum_base.calibrate_node:main',
+    'mecanum_follow': 'mecanum_base.follow_node:main',
 }
 
 LAUNCHER = (

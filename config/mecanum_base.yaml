@@ -2,14 +2,14 @@
 # Wheel order everywhere: front-right, front-left, rear-left, rear-right. Units SI.
 /**:
   ros__parameters:
-    # geometry (both nodes)
+    # geometry (every node)
     wheel_radius: 0.05  # wheel radius r [m]
     half_track_width: 0.2  # a: half the track width, lateral distance wheel contact to centre [m]
     half_wheelbase: 0.15  # b: half the wheelbase, longitudinal distance wheel contact to centre [m]
     wheel_joint_names: [front_right_wheel_joint, front_left_wheel_joint, rear_left_wheel_joint, rear_right_wheel_joint]  # joint names in wheel order: front-right, front-left, rear-left, rear-right
     # mecanum_driver
     cmd_vel_timeout: 0.5  # no cmd_vel for this long [s] and the wheels are commanded to zero; 0 disables
-    command_rate: 50.0  # rate of the steady wheel_commands stream [Hz]
+    command_rate: 50.0  # rate of the steady wheel_commands stream (follower: of cmd_vel) [Hz]
     max_wheel_speed: 30.0  # largest wheel speed commanded [rad/s]; a faster command is scaled down as a whole
     linear.x.max_velocity: 0.0  # body limit on |vx| [m/s]; 0 is off
     linear.y.max_velocity: 0.0  # body limit on |vy| [m/s]; 0 is off
@@ -49,5 +49,16 @@
     dynamics_model: paper  # paper: eq. 12-17 as written; rigid_body: the bodies under the no-slip constraint with the centripetal terms; roller_contact: per-wheel roller friction, slip
     friction_coefficient: 0.8  # mu: roller-floor friction along each roller axis, at most mu N per wheel (roller_contact)
     rolling_resistance: 0.01  # rolling resistance across each roller, as a fraction of its normal load (rigid_body, roller_contact)
-    center_of_mass: [0.0, 0.0, 0.1]  # centre of mass [x, y in base_link, z height above the floor] [m] (rigid_body, roller_contact)
+    center_of_mass: [0.0, 0.0, 0.1]  # centre of mass [x, y in base_link, z height above the floor] [m] (rigid_body, roller_contact; the follower's load transfer)
     actual_wheel_radius_scale: [1.0, 1.0, 1.0, 1.0]  # true radius of each wheel over wheel_radius, wheel order; seen by the sim only
+    # mecanum_follow (also: the geometry, command_rate, max_wheel_speed, the body limits, use_stamped_cmd_vel, mass, inertia_z, center_of_mass)
+    pose_topic: odom  # pose source: nav_msgs/Odometry or geometry_msgs/PoseStamped (the type read from the graph; read at start-up)
+    traction_coefficient: 0.8  # mu the floor gives, as the follower believes: the traction bound of its timing
+    traction_margin: 0.8  # share of the traction polygon the timing uses (speed loop overshoot, rolling resistance)
+    goal_tolerance: [0.01, 0.02]  # at the end the last pose is held until within this [position m, yaw rad]
+    pose_timeout: 0.5  # no pose for this long [s]: zero command, the path is dropped
+    position_gain: 4.0  # feedback on the position error [1/s] (v = v_ref + gain * error)
+    yaw_gain: 4.0  # feedback on the yaw error [1/s]
+    reference_smoothing: 0.2  # the reference is the schedule averaged over this window [s], centred: its steps of acceleration become ramps the speed loops follow; 0 is off
+    command_latency: 0.01  # how long a command takes to move the wheels [s]: the pose is predicted with its twist to then, and compared with the reference of then
+    path_resolution: 0.01  # longest interval of the timing [m of (x, y, (a + b) yaw)]; a turn at a pose is taken within it

@@ -14,6 +14,10 @@
   <arg name="tf_frame_prefix" default="$(var namespace)"
        description="frame namespace of odom and base_link: robot1 gives robot1/odom"/>
 
+  <arg name="follow" default="false"
+       description="true: also start mecanum_follow (a nav_msgs/Path on path, cmd_vel out)"/>
+  <arg name="pose_topic" default="odom"
+       description="the follower's pose source: odom, ground_truth (sim) or a motion capture"/>
   <node pkg="mecanum_base" exec="mecanum_driver" name="mecanum_driver"
         namespace="$(var namespace)" output="screen">
     <param from="$(var params_file)"/>
@@ -21,5 +25,12 @@
     <!-- The trailing '/' keeps the value a string when the prefix is empty (launch reads a
          value as YAML and refuses an empty one); the node reads '/' as no prefix. -->
     <param name="tf_frame_prefix" value="$(var tf_frame_prefix)/"/>
+  </node>
+
+  <node pkg="mecanum_base" exec="mecanum_follow" name="mecanum_follow"
+        namespace="$(var namespace)" output="screen" if="$(var follow)">
+    <param from="$(var params_file)"/>
+    <param name="use_sim_time" value="$(var use_sim_time)"/>
+    <param name="pose_topic" value="$(var pose_topic)"/>
   </node>
 </launch>

@@ -1,6 +1,7 @@
 """
-Path following on the model: the fastest schedule the base and the floor allow, and the
-tracking law that follows it. Pure numpy; time is passed in (integer ns).
+Path following on the model: the fastest schedule, and the tracking law. Pure numpy.
+
+The schedule is the fastest the base and the floor allow; time is passed in (integer ns).
 
 Frames. The path and the pose are base_link's pose (x, y, yaw) in one fixed frame (odom,
 or a motion capture's); twists and accelerations of the body in base_link (REP 103).
@@ -50,7 +51,11 @@ WHEEL_SPEED, VELOCITY, ACCELERATION, TRACTION, TIMING = (
     'wheel_speed', 'velocity', 'acceleration', 'traction', 'timing')
 BOUNDS = (WHEEL_SPEED, VELOCITY, ACCELERATION, TRACTION, TIMING)
 
-Pose = namedtuple('Pose', 'x y yaw stamp_ns')  # stamp_ns: when it came (the caller's clock)
+# A pose of base_link: stamp_ns when it came (the caller's clock, for pose_timeout); with its
+# twist (base_link) and the time it was measured (its header stamp), it is predicted to now.
+Pose = namedtuple('Pose', 'x y yaw stamp_ns vx vy wz measured_ns',
+                  defaults=(0.0, 0.0, 0.0, None))
+_MAX_PREDICTION = 0.1  # s: a pose older than this by its stamp is taken as it is (clocks off)
 Reference = namedtuple('Reference', 'x y yaw vx vy wz s')  # pose, world-frame twist, s
 Command = namedtuple('Command', 'twist state reason reference cross_track along_track '
                                 'progress')
@@ -99,10 +104,10 @@ def clean(points, stamps=None):
             stamps = None if stamps is None else np.asarray(stamps)[keep]
     if stamps is not None:
         st = np.asarray(stamps, dtype=np.int64)
-        if not np.any(st != 0):
+        if len(st) < 2 or not np.any(st != 0):
             stamps = None
-        elif len(st) < 2 or np.any(st == 0) or np.any(np.diff(st) <= 0):
-            where = int(np.argmax(np.diff(st) <= 0)) + 1 if len(st) > 1 else 0
+        elif np.any(st == 0) or np.any(np.diff(st) <= 0):
+            where = int(np.argmax((np.diff(st) <= 0) | (st[1:] == 0))) + 1
             notes.append(('stamps_not_increasing', 'path stamps do not all increase (pose %d '
                           'is not later than the one before): timed as a geometric path'
                           % where))
@@ -246,9 +251,11 @@ def _max_x(a, b, c):
 @dataclass
 class Schedule:
     """
-    The timed path: per node i the pose q, tangent dq/ds, s and the time t; per interval
-    i (node i to i+1) the speed v0 = sdot at its start and acceleration acc = sddot, and
-    the bound that limits it. length [m of (x, y, k yaw)], duration [s], top_speed [m/s].
+    The timed path, node by node and interval by interval.
+
+    Per node i the pose q, tangent dq/ds, s and the time t; per interval i (node i to i+1)
+    the direction d, the speed v0 = sdot at its start, the acceleration acc = sddot and the
+    bound that limits it. length [m of (x, y, k yaw)], duration [s], top_speed [m/s].
     """
 
     q: np.ndarray
@@ -296,6 +303,16 @@ class Schedule:
         return int(np.clip(np.searchsorted(self.t, t, side='right') - 1, 0,
                            max(len(self.t) - 2, 0)))
 
+    def then(self, other):
+        """Return this schedule followed by other (which starts where this one ends)."""
+        return Schedule(
+            np.vstack([self.q, other.q[1:]]), np.vstack([self.dq, other.dq[1:]]),
+            np.vstack([self.d, other.d]), np.concatenate([self.s, other.s[1:] + self.s[-1]]),
+            np.concatenate([self.t, other.t[1:] + self.t[-1]]),
+            np.concatenate([self.v0, other.v0]), np.concatenate([self.acc, other.acc]),
+            np.concatenate([self.bound, other.bound]), self.length + other.length,
+            max(self.slowed, other.slowed))
+
     def at(self, t):
         """Return the Reference at time t [s] since the start (the last pose after the end)."""
         if len(self.t) < 2 or t >= self.t[-1]:
@@ -319,9 +336,17 @@ def plan(points, bounds, resolution=0.01):
     """
     Time a geometric path as fast as the bounds allow: (x, y, yaw) rows -> Schedule.
 
-    Starts and ends at rest; resolution [m of (x, y, k yaw)] is the longest interval.
+    Starts and ends at rest; resolution [m of (x, y, k yaw)] is the longest interval. Poses
+    on the one before them are left out; a path that does not move is a schedule of no
+    duration (hold the pose).
     """
-    grid = _Grid(points, bounds.kinematics.k, resolution)
+    pts = _distinct(points, bounds.kinematics.k)
+    if len(pts) < 2:
+        q = np.vstack([pts[-1], pts[-1]])
+        zero = np.zeros(1)
+        return Schedule(q, np.zeros((2, 3)), np.zeros((1, 3)), np.zeros(2), np.zeros(2), zero,
+                        zero, np.array([''], dtype=object), 0.0)
+    grid = _Grid(pts, bounds.kinematics.k, resolution)
     n = len(grid.q)
     x_vel, vel_name, A, B, C, names = _rows(grid, bounds)
     K = np.zeros(n)
@@ -348,9 +373,18 @@ def plan(points, bounds, resolution=0.01):
     return Schedule(grid.q, grid.dq, grid.d, grid.s, t, sd[:-1], acc, bound, grid.length)
 
 
+def _distinct(points, k):
+    """Return the poses less those on the one before them (no length in (x, y, k yaw))."""
+    q = np.array(points, dtype=float).reshape(-1, 3)
+    step = np.diff(q, axis=0)
+    step[:, 2] = wrap_angle_array(step[:, 2]) * k
+    keep = np.concatenate([[True], np.linalg.norm(step, axis=1) > 1e-12])
+    return q[keep]
+
+
 def _binding(a, b, c, names, u, x, x_vel, vel_name):
     """Name the bound nearest its limit on an interval: the largest share used."""
-    best, name = math.sqrt(x / x_vel) if x_vel < math.inf else 0.0, vel_name
+    best, name = math.sqrt(x / x_vel) if 0.0 < x_vel < math.inf else 0.0, vel_name
     if len(a):
         used = (a * u + b * x) / c
         j = int(np.argmax(used))
@@ -361,13 +395,20 @@ def _binding(a, b, c, names, u, x, x_vel, vel_name):
 
 def retime(points, stamps_ns, bounds, resolution=0.01):
     """
-    Follow a timed path: its own timing (stamps ns, increasing), slowed by one factor >= 1
-    where it asks more than the bounds give. Returns the Schedule (slowed: the factor).
+    Follow a timed path: its own timing, slowed by one factor where the bounds need it.
+
+    stamps_ns increasing; the factor (>= 1, the Schedule's slowed) where the path asks more
+    than the bounds give.
 
     Between two poses the speed along the path is constant (the stamps say no more).
     """
     times = (np.asarray(stamps_ns, dtype=np.int64) - int(stamps_ns[0])) * 1e-9
-    grid = _Grid(points, bounds.kinematics.k, resolution, times)
+    q = np.array(points, dtype=float).reshape(-1, 3)
+    step = np.diff(q, axis=0)
+    step[:, 2] = wrap_angle_array(step[:, 2]) * bounds.kinematics.k
+    if len(q) < 2 or not np.all(np.linalg.norm(step, axis=1) > 1e-12):
+        raise PathError('repeated_poses', 'a timed path whose poses do not all move on')
+    grid = _Grid(q, bounds.kinematics.k, resolution, times)
     x_vel, _, A, B, C, _ = _rows(grid, bounds)
     dt = np.diff(grid.times)
     v = grid.ds / dt                                    # sdot on each interval
@@ -385,6 +426,10 @@ def retime(points, stamps_ns, bounds, resolution=0.01):
                     grid.length, factor)
 
 
+# The smoothing window's samples, as fractions of it (a mean by the midpoint rule).
+_WINDOW = (np.arange(9) + 0.5) / 9 - 0.5
+
+
 class Follower:
     """
     The tracking law and its states: idle, following, holding, done, stopped (and why).
@@ -395,14 +440,26 @@ class Follower:
 
     IDLE, FOLLOWING, HOLDING, DONE, STOPPED = 'idle', 'following', 'holding', 'done', 'stopped'
 
-    def __init__(self, position_gain, yaw_gain, goal_tolerance, pose_timeout):
-        self.configure(position_gain, yaw_gain, goal_tolerance, pose_timeout)
+    def __init__(self, position_gain, yaw_gain, goal_tolerance, pose_timeout, smoothing=0.0,
+                 latency=0.0):
+        self.configure(position_gain, yaw_gain, goal_tolerance, pose_timeout, smoothing,
+                       latency)
         self.schedule = None
         self.start_ns = None
+        self.finished_after = None  # seconds from the start to done, once done
         self.state, self.reason = self.IDLE, 'no path yet'
 
-    def configure(self, position_gain, yaw_gain, goal_tolerance, pose_timeout):
-        """Set the gains, the goal tolerance (position m, yaw rad) and the pose timeout [s]."""
+    def configure(self, position_gain, yaw_gain, goal_tolerance, pose_timeout, smoothing=0.0,
+                  latency=0.0):
+        """
+        Set the gains, the goal tolerance (position m, yaw rad), the pose timeout [s].
+
+        smoothing [s]: the reference is the mean of the schedule over this window, centred
+        (`reference`). latency [s]: how long a command takes to reach the wheels; the pose
+        is predicted to then with its twist (from when it was measured), and compared with
+        the reference of then.
+        """
+        self.smoothing, self.latency = float(smoothing), float(latency)
         self.position_gain, self.yaw_gain = float(position_gain), float(yaw_gain)
         self.goal_tolerance = tuple(float(v) for v in goal_tolerance)
         self.pose_timeout_ns = round(float(pose_timeout) * 1e9)
@@ -410,6 +467,7 @@ class Follower:
     def start(self, schedule, now_ns):
         """Follow this schedule from now (replacing any other)."""
         self.schedule, self.start_ns = schedule, int(now_ns)
+        self.finished_after = None
         self.state, self.reason = self.FOLLOWING, ''
 
     def stop(self, reason):
@@ -421,6 +479,38 @@ class Follower:
         """Return the time since the start of the schedule [s] (0 without one)."""
         return 0.0 if self.start_ns is None else (now_ns - self.start_ns) * 1e-9
 
+    def reference(self, t):
+        """
+        Return the Reference at t [s]: the schedule's mean over the smoothing window.
+
+        The mean of the pose over [t - w/2, t + w/2] (centred: no lag), whose rate is the mean
+        of the twist: the time-optimal schedule's steps of acceleration become ramps of w,
+        which the wheels' speed loops follow without overshoot, and a mean of accelerations
+        inside the traction polytope is inside it (it is convex). Off the path by about
+        (v w)^2 / (24 R) on a curve of radius R (0.4 mm at 1 m/s, w 0.1 s, R 1 m).
+        """
+        sched, w = self.schedule, self.smoothing
+        if w <= 0.0:
+            return sched.at(t)
+        refs = [sched.at(t + w * f) for f in _WINDOW]
+        yaw0 = refs[len(refs) // 2].yaw
+        mean = np.mean([(r.x, r.y, wrap_angle(r.yaw - yaw0), r.vx, r.vy, r.wz, r.s)
+                        for r in refs], axis=0)
+        x, y, dyaw, vx, vy, wz, s = mean.tolist()
+        return Reference(x, y, yaw0 + dyaw, vx, vy, wz, s)
+
+    def _predicted(self, pose, now_ns):
+        """Move the pose on with its twist from when it was measured to now + latency."""
+        since = pose.measured_ns if pose.measured_ns is not None else pose.stamp_ns
+        age = (now_ns - since) * 1e-9
+        if not 0.0 <= age <= _MAX_PREDICTION:
+            age = 0.0
+        dt = age + self.latency
+        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+        return pose._replace(x=pose.x + (c * pose.vx - s * pose.vy) * dt,
+                             y=pose.y + (s * pose.vx + c * pose.vy) * dt,
+                             yaw=pose.yaw + pose.wz * dt)
+
     def update(self, pose, now_ns):
         """Return the Command now for the latest pose (a Pose, or None if none came)."""
         zero = (0.0, 0.0, 0.0)
@@ -431,8 +521,9 @@ class Follower:
         if pose is None or now_ns - pose.stamp_ns > self.pose_timeout_ns:
             self.stop('pose_timeout')
             return Command(zero, self.state, self.reason, None, 0.0, 0.0, 0.0)
-        t = self.elapsed(now_ns)
-        ref = sched.at(t)
+        pose = self._predicted(pose, now_ns)
+        t = self.elapsed(now_ns) + self.latency
+        ref = self.reference(t)
         ex, ey = ref.x - pose.x, ref.y - pose.y
         eyaw = wrap_angle(ref.yaw - pose.yaw)
         tangent = sched.dq[sched.interval(t) if t < sched.duration else -1][:2]
@@ -446,6 +537,7 @@ class Follower:
             pos_tol, yaw_tol = self.goal_tolerance
             if math.hypot(ex, ey) <= pos_tol and abs(eyaw) <= yaw_tol:
                 self.state, self.reason = self.DONE, ''
+                self.finished_after = t
                 return Command(zero, self.state, '', ref, cross, along, 1.0)
             self.state = self.HOLDING
         # v = R(yaw)^T (pdot_ref + k_p e), wz = wz_ref + k_yaw e_yaw

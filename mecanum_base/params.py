@@ -1,8 +1,10 @@
 """
-The one parameter schema of both nodes: names, defaults, descriptions, ranges, checks.
+The one parameter schema of every node: names, defaults, descriptions, ranges, checks.
 
 Pure Python. config/mecanum_base.yaml holds the same names under `/**`, so one file serves
-both nodes; each node declares the parameters whose `nodes` include it.
+every node (driver, sim, follower); each declares the parameters whose `nodes` include it:
+the follower shares the geometry and the limits with the driver, the body's mass and centre
+of mass with the sim.
 
 Ranges are physical (a wheel radius of 1 mm to 2 m, rates of 1 Hz and up, bounded speeds),
 not merely positive, so that no combination the schema accepts can overflow: with
@@ -17,7 +19,11 @@ from typing import Callable, Optional, Tuple
 
 DRIVER = 'driver'
 SIM = 'sim'
+FOLLOW = 'follow'
 BOTH = frozenset((DRIVER, SIM))
+ALL = frozenset((DRIVER, SIM, FOLLOW))
+DRIVER_FOLLOW = frozenset((DRIVER, FOLLOW))
+SIM_FOLLOW = frozenset((SIM, FOLLOW))
 DYNAMICS_MODELS = ('paper', 'rigid_body', 'roller_contact')
 
 
@@ -84,6 +90,14 @@ def four_radius_scales(v):
     values = list(v)
     if len(values) != 4 or not all(_finite(x) and 0.5 <= x <= 2.0 for x in values):
         return 'must be 4 finite factors in [0.5, 2] (wheel order)'
+    return None
+
+
+def goal_tolerance_pair(v):
+    """Reason v is refused, or None."""
+    values = list(v)
+    if len(values) != 2 or not all(_finite(x) and 0 < x <= 10.0 for x in values):
+        return 'must be 2 finite numbers [position m, yaw rad], each > 0 and <= 10'
     return None
 
 
@@ -175,13 +189,13 @@ _WHEEL_NAMES = ['front_right_wheel_joint', 'front_left_wheel_joint',
 
 SCHEMA = (
     # Geometry, shared.
-    Param('wheel_radius', 0.05, 'wheel radius r [m]', BOTH, bounds=(0.001, 2.0)),
+    Param('wheel_radius', 0.05, 'wheel radius r [m]', ALL, bounds=(0.001, 2.0)),
     Param('half_track_width', 0.2,
           'a: half the track width, lateral distance wheel contact to centre [m]',
-          BOTH, bounds=(0.001, 10.0)),
+          ALL, bounds=(0.001, 10.0)),
     Param('half_wheelbase', 0.15,
           'b: half the wheelbase, longitudinal distance wheel contact to centre [m]',
-          BOTH, bounds=(0.001, 10.0)),
+          ALL, bounds=(0.001, 10.0)),
     Param('wheel_joint_names', _WHEEL_NAMES,
           'joint names in wheel order: front-right, front-left, rear-left, rear-right',
           BOTH, four_unique_names),
@@ -189,23 +203,24 @@ SCHEMA = (
     Param('cmd_vel_timeout', 0.5,
           'no cmd_vel for this long [s] and the wheels are commanded to zero; 0 disables',
           frozenset((DRIVER,)), bounds=(0.0, 3600.0)),
-    Param('command_rate', 50.0, 'rate of the steady wheel_commands stream [Hz]',
-          frozenset((DRIVER,)), bounds=(1.0, 1000.0)),
+    Param('command_rate', 50.0,
+          'rate of the steady wheel_commands stream (follower: of cmd_vel) [Hz]',
+          DRIVER_FOLLOW, bounds=(1.0, 1000.0)),
     Param('max_wheel_speed', 30.0,
           'largest wheel speed commanded [rad/s]; a faster command is scaled down as a whole',
-          frozenset((DRIVER,)), bounds=(0.01, 1.0e4)),
+          DRIVER_FOLLOW, bounds=(0.01, 1.0e4)),
     Param('linear.x.max_velocity', 0.0, 'body limit on |vx| [m/s]; 0 is off',
-          frozenset((DRIVER,)), bounds=(0.0, 100.0)),
+          DRIVER_FOLLOW, bounds=(0.0, 100.0)),
     Param('linear.y.max_velocity', 0.0, 'body limit on |vy| [m/s]; 0 is off',
-          frozenset((DRIVER,)), bounds=(0.0, 100.0)),
+          DRIVER_FOLLOW, bounds=(0.0, 100.0)),
     Param('angular.z.max_velocity', 0.0, 'body limit on |wz| [rad/s]; 0 is off',
-          frozenset((DRIVER,)), bounds=(0.0, 1000.0)),
+          DRIVER_FOLLOW, bounds=(0.0, 1000.0)),
     Param('linear.x.max_acceleration', 0.0, 'body limit on |dvx/dt| [m/s^2]; 0 is off',
-          frozenset((DRIVER,)), bounds=(0.0, 1000.0)),
+          DRIVER_FOLLOW, bounds=(0.0, 1000.0)),
     Param('linear.y.max_acceleration', 0.0, 'body limit on |dvy/dt| [m/s^2]; 0 is off',
-          frozenset((DRIVER,)), bounds=(0.0, 1000.0)),
+          DRIVER_FOLLOW, bounds=(0.0, 1000.0)),
     Param('angular.z.max_acceleration', 0.0, 'body limit on |dwz/dt| [rad/s^2]; 0 is off',
-          frozenset((DRIVER,)), bounds=(0.0, 1.0e4)),
+          DRIVER_FOLLOW, bounds=(0.0, 1.0e4)),
     Param('feedback_timeout', 0.5,
           'a wheel_states interval longer than this [s] is a gap: integrated as one arc '
           'from positions, not from speeds only',
@@ -234,7 +249,7 @@ SCHEMA = (
           bounds=(0.0, 1.0e6)),
     Param('use_stamped_cmd_vel', False,
           'cmd_vel is geometry_msgs/TwistStamped instead of Twist (read at start-up)',
-          frozenset((DRIVER,))),
+          DRIVER_FOLLOW),
     # Driver: the calibrated kinematics (mecanum_calibrate fits them; docs/calibration.md).
     Param('wheel_radius_scale', [1.0, 1.0, 1.0, 1.0],
           'effective radius of each wheel relative to wheel_radius, in wheel order',
@@ -246,9 +261,9 @@ SCHEMA = (
           'rotation relative to the nominal kinematics (an effective a + b of k / this)',
           frozenset((DRIVER,)), scale_factor, SCALE_RANGE),
     # Simulated base: the paper's dynamic model (eq. 12-17) and the ESCs.
-    Param('mass', 10.0, 'm: mass of the robot [kg]', frozenset((SIM,)), bounds=(0.01, 1.0e4)),
+    Param('mass', 10.0, 'm: mass of the robot [kg]', SIM_FOLLOW, bounds=(0.01, 1.0e4)),
     Param('inertia_z', 0.35, 'Iz: moment of inertia of the body about z [kg m^2]',
-          frozenset((SIM,)), bounds=(1.0e-6, 1.0e5)),
+          SIM_FOLLOW, bounds=(1.0e-6, 1.0e5)),
     Param('wheel_inertia', 0.001, 'Iw: inertia of one wheel about its axle [kg m^2]',
           frozenset((SIM,)), bounds=(1.0e-9, 100.0)),
     Param('viscous_friction', 0.01, 'D_M = d I: viscous friction at each wheel [N m s/rad]',
@@ -290,10 +305,42 @@ SCHEMA = (
           '(rigid_body, roller_contact)', frozenset((SIM,)), bounds=(0.0, 1.0)),
     Param('center_of_mass', [0.0, 0.0, 0.1],
           'centre of mass [x, y in base_link, z height above the floor] [m] (rigid_body, '
-          'roller_contact)', frozenset((SIM,)), center_of_mass_point),
+          "roller_contact; the follower's load transfer)", SIM_FOLLOW, center_of_mass_point),
     Param('actual_wheel_radius_scale', [1.0, 1.0, 1.0, 1.0],
           'true radius of each wheel over wheel_radius, wheel order; seen by the sim only',
           frozenset((SIM,)), four_radius_scales),
+    # Follower (mecanum_follow: follow.py, traction.py).
+    Param('pose_topic', 'odom',
+          'pose source: nav_msgs/Odometry or geometry_msgs/PoseStamped (the type read from '
+          'the graph; read at start-up)', frozenset((FOLLOW,)), non_empty),
+    Param('traction_coefficient', 0.8,
+          'mu the floor gives, as the follower believes: the traction bound of its timing',
+          frozenset((FOLLOW,)), bounds=(0.01, 10.0)),
+    Param('traction_margin', 0.8,
+          'share of the traction polygon the timing uses (speed loop overshoot, rolling '
+          'resistance)', frozenset((FOLLOW,)), bounds=(0.01, 1.0)),
+    Param('goal_tolerance', [0.01, 0.02],
+          'at the end the last pose is held until within this [position m, yaw rad]',
+          frozenset((FOLLOW,)), goal_tolerance_pair),
+    Param('pose_timeout', 0.5,
+          'no pose for this long [s]: zero command, the path is dropped',
+          frozenset((FOLLOW,)), bounds=(0.001, 3600.0)),
+    Param('position_gain', 4.0,
+          'feedback on the position error [1/s] (v = v_ref + gain * error)',
+          frozenset((FOLLOW,)), bounds=(0.0, 100.0)),
+    Param('yaw_gain', 4.0, 'feedback on the yaw error [1/s]', frozenset((FOLLOW,)),
+          bounds=(0.0, 100.0)),
+    Param('reference_smoothing', 0.2,
+          'the reference is the schedule averaged over this window [s], centred: its steps '
+          'of acceleration become ramps the speed loops follow; 0 is off',
+          frozenset((FOLLOW,)), bounds=(0.0, 10.0)),
+    Param('command_latency', 0.01,
+          'how long a command takes to move the wheels [s]: the pose is predicted with its '
+          'twist to then, and compared with the reference of then', frozenset((FOLLOW,)),
+          bounds=(0.0, 1.0)),
+    Param('path_resolution', 0.01,
+          'longest interval of the timing [m of (x, y, (a + b) yaw)]; a turn at a pose is '
+          'taken within it', frozenset((FOLLOW,)), bounds=(0.0005, 1.0)),
 )
 
 BY_NAME = {p.name: p for p in SCHEMA}

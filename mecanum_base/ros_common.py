@@ -126,12 +126,14 @@ def start_up_line(node, mode):
 
     services = [node.resolve_service_name(s.srv_name) for s in node.services
                 if s.srv_name.rsplit('/', 1)[-1] not in _PARAMETER_SERVICES]
+    joints = 'joints %s; ' % ', '.join(v('wheel_joint_names')) \
+        if node.has_parameter('wheel_joint_names') else ''
     return ('%s ready: wheel_radius %g m, half_track_width %g m, half_wheelbase %g m, '
-            'joints %s; subscribes %s; publishes %s; services %s; %s, use_sim_time %s'
+            '%ssubscribes %s; publishes %s; services %s; %s, use_sim_time %s'
             % (node.get_fully_qualified_name(), v('wheel_radius'), v('half_track_width'),
-               v('half_wheelbase'), ', '.join(v('wheel_joint_names')),
-               topics(node.subscriptions), topics(node.publishers),
-               ', '.join(services) or 'none', mode, str(v('use_sim_time')).lower()))
+               v('half_wheelbase'), joints, topics(node.subscriptions),
+               topics(node.publishers), ', '.join(services) or 'none', mode,
+               str(v('use_sim_time')).lower()))
 
 
 def started(node, mode, rules):

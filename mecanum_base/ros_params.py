@@ -12,7 +12,7 @@ from rclpy.parameter import Parameter
 
 from .params import BY_NAME, for_node, refusal
 
-_READ_ONLY = ('use_stamped_cmd_vel', 'publish_clock')
+_READ_ONLY = ('use_stamped_cmd_vel', 'publish_clock', 'pose_topic')
 
 
 def _descriptor(spec):

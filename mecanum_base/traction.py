@@ -85,7 +85,7 @@ class Traction:
         self.e = margin * mu * np.concatenate([self.n0, self.n0])
 
     def rows(self):
-        """Return (G, e): no slip iff G @ (a_x, a_y, alpha) <= e, eight rows (step 5)."""
+        """Return the rows G, e: no slip iff G @ (a_x, a_y, alpha) <= e, eight (step 5)."""
         return self.G, self.e
 
     def forces(self, q):
@@ -109,7 +109,7 @@ class Traction:
 
 def com_acceleration(accel, alpha, wz, center_of_mass):
     """
-    Return (a_x, a_y) of the centre of mass from base_link's acceleration, in base_link axes.
+    Return the centre of mass's (a_x, a_y) from base_link's acceleration, base_link axes.
 
     a_c = a + alpha z x c - wz^2 c  (the rigid body's acceleration field).
     """

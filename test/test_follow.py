@@ -33,19 +33,12 @@ def _bounds(traction=True, **kw):
 
 
 def lemniscate(n, width=2.0, height=1.0, yaw=None):
-    """Gerono's lemniscate, width x height, n segments; yaw constant or along the tangent."""
+    """Make Gerono's lemniscate, width x height, n segments; yaw 0 or along the tangent."""
     t = np.linspace(0.0, 2.0 * math.pi, n + 1)
     x, y = 0.5 * width * np.sin(t), 0.5 * height * np.sin(2.0 * t)
     heading = np.zeros_like(t) if yaw is None else np.arctan2(
         height * np.cos(2.0 * t), 0.5 * width * np.cos(t))
     return np.column_stack([x, y, heading])
-
-
-def _sample(schedule, n=3000):
-    """References at n times; speeds and finite-difference accelerations in base_link."""
-    ts = np.linspace(0.0, schedule.duration, n)
-    refs = [schedule.at(t) for t in ts]
-    return ts, refs
 
 
 # Closed forms ------------------------------------------------------------------------------

@@ -28,18 +28,21 @@ REPO = os.path.normpath(os.path.join(os.path.dirname(__file__), '..'))
 LAUNCH_DIR = os.path.join(SHARE_DIR, 'launch')
 FILES = {'sim.launch.xml': ('mecanum_sim', 'mecanum_driver'),
          'driver.launch.xml': ('mecanum_driver',)}
-ARGS = {'sim.launch.xml': {'namespace', 'use_sim_time', 'params_file', 'real_time_factor'},
-        'driver.launch.xml': {'namespace', 'use_sim_time', 'params_file'}}
-ROLE = {'mecanum_driver': params.DRIVER, 'mecanum_sim': params.SIM}
+ARGS = {'sim.launch.xml': {'namespace', 'use_sim_time', 'params_file', 'real_time_factor',
+                           'follow', 'pose_topic'},
+        'driver.launch.xml': {'namespace', 'use_sim_time', 'params_file', 'follow', 'pose_topic'}}
+ROLE = {'mecanum_driver': params.DRIVER, 'mecanum_sim': params.SIM,
+        'mecanum_follow': params.FOLLOW}
 # What the launch_ros XML front end reads of each tag (anything else is a typo launch
 # refuses, or worse ignores).
 ATTRIBUTES = {'arg': {'name', 'default', 'description'},
-              'node': {'pkg', 'exec', 'name', 'namespace', 'output'},
+              'node': {'pkg', 'exec', 'name', 'namespace', 'output', 'if'},
               'param': {'name', 'value', 'from'}}
 SUBSTITUTION = re.compile(r'\$\(([a-z-]+)((?:\s+[^\s()]+)*)\s*\)')
 # Argument sets to try: the defaults, and a robot in a namespace with other choices.
 CASES = [{}, {'namespace': 'robot1'},
-         {'namespace': '/robot1', 'use_sim_time': 'false', 'real_time_factor': '2'}]
+         {'namespace': '/robot1', 'use_sim_time': 'false', 'real_time_factor': '2'},
+         {'namespace': 'robot1', 'follow': 'true', 'pose_topic': 'ground_truth'}]
 
 
 def load(name):
@@ -92,6 +95,11 @@ def nodes(root, values):
     """Map each executable of a file to (node element, {parameter: value}, [files])."""
     out = {}
     for node in root.iter('node'):
+        if node.get('if') is not None:  # launch's condition: true/false (any case), 1/0
+            condition = substitute(node.get('if'), values).strip().lower()
+            assert condition in ('true', 'false', '1', '0'), condition
+            if condition in ('false', '0'):
+                continue
         values_here, files = {}, []
         for p in node.iter('param'):
             if p.get('from') is not None:
@@ -150,7 +158,8 @@ def test_every_executable_file_and_parameter_exists(name):
     for given in CASES:
         values = arguments(root, given)
         found = nodes(root, values)
-        assert sorted(found) == sorted(FILES[name])
+        following = ('mecanum_follow',) if values.get('follow') == 'true' else ()
+        assert sorted(found) == sorted(FILES[name] + following)
         for exe, (node, values_here, files) in found.items():
             assert node.get('pkg') == 'mecanum_base'
             path = os.path.join(LIB_DIR, exe)
@@ -181,9 +190,10 @@ def test_every_executable_file_and_parameter_exists(name):
 def test_nodes_get_the_namespace_and_its_frames(name, given, ns, odom):
     root = load(name)
     values = arguments(root, given)
-    for exe, (node, values_here, _) in nodes(root, values).items():
+    for exe, (node, values_here, _) in nodes(root, dict(values, follow='true')).items():
         assert substitute(node.get('namespace'), values).strip('/') == ns, exe
-        assert with_prefix(values_here['tf_frame_prefix'], 'odom') == odom, exe
+        if exe != 'mecanum_follow':  # the follower takes its frames from its pose source
+            assert with_prefix(values_here['tf_frame_prefix'], 'odom') == odom, exe
 
 
 @pytest.mark.parametrize('use_sim_time', [True, False])
@@ -198,6 +208,9 @@ def test_sim_time_the_sim_owns_the_clock_and_the_driver_follows(use_sim_time):
     assert sim['use_sim_time'] is False  # the source of /clock follows no clock
     assert sim['real_time_factor'] == 3.5
     assert driver['use_sim_time'] is use_sim_time
+    assert 'mecanum_follow' not in found  # follow:=false, the default
+    follower = nodes(root, dict(values, follow='true'))['mecanum_follow'][1]
+    assert follower['use_sim_time'] is use_sim_time
     assert arguments(root, {})['use_sim_time'] == 'true'  # a simulator's default
     driver_alone = nodes(load('driver.launch.xml'), arguments(load('driver.launch.xml'), {}))
     assert driver_alone['mecanum_driver'][1]['use_sim_time'] is False  # a robot's default

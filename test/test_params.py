@@ -19,7 +19,7 @@ def test_every_param_is_described_and_belongs_to_a_node():
     assert len(params.BY_NAME) == len(params.SCHEMA)  # no name twice
     for p in params.SCHEMA:
         assert p.description.strip(), p.name
-        assert p.nodes and p.nodes <= params.BOTH, p.name
+        assert p.nodes and p.nodes <= params.ALL, p.name
 
 
 def test_defaults_pass_their_own_checks():
@@ -48,6 +48,12 @@ def test_contract_names_are_in_the_schema():
     sim = {p.name for p in params.for_node(params.SIM)}
     assert {'wheel_radius', 'half_track_width', 'half_wheelbase',
             'wheel_joint_names'} <= driver & sim
+    follower = {p.name for p in params.for_node(params.FOLLOW)}
+    assert {'wheel_radius', 'half_track_width', 'half_wheelbase', 'max_wheel_speed',
+            'center_of_mass', 'command_rate', 'use_stamped_cmd_vel', 'pose_topic',
+            'traction_coefficient', 'traction_margin', 'goal_tolerance', 'pose_timeout'} \
+        <= follower
+    assert params.BY_NAME['traction_margin'].default == 0.8
 
 
 def _config():

@@ -1,0 +1,305 @@
+"""
+mecanum_follow: a nav_msgs/Path in, cmd_vel out, timed as fast as the base and the floor allow.
+
+Thin glue around follow.py (the schedule and the tracking law) and traction.py. Frames: the
+path's poses and the pose source in one fixed frame; cmd_vel in base_link (REP 103/105).
+"""
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry, Path
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile
+
+from . import follow
+from .calibrate_node import ODOMETRY, POSE_STAMPED, reference_pose, stamp_ns
+from .follow import Bounds, Follower, PathError, Pose
+from .kinematics import MecanumKinematics
+from .params import FOLLOW
+from .ros_common import BadInput, diagnostic_status, sole_publisher, started
+from .ros_params import declare_schema
+from .ros_runtime import main_for
+from .traction import Traction
+
+_AXES = ('linear.x', 'linear.y', 'angular.z')
+_ZEROS_AFTER_STOP = 3   # zero commands sent when the follower stops moving the base
+_TRAJECTORY_POINTS = 2000  # at most this many poses on `trajectory`
+
+
+def _frame(name):
+    return name.lstrip('/')
+
+
+class MecanumFollow(Node):
+    """The path follower: path and pose in, cmd_vel, trajectory, reference and status out."""
+
+    def __init__(self, **kwargs):
+        super().__init__('mecanum_follow', **kwargs)
+        self.bad = BadInput(self.get_logger())
+        self.follower = None
+        self.timer = None
+        self.pose = None           # follow.Pose of the latest pose, stamped on arrival
+        self.pose_frame = None
+        self.pose_type = None
+        self.zeros_left = 0
+        self.last = None           # the last follow.Command
+        self.cross_max = 0.0
+        self.p = declare_schema(self, FOLLOW, self._configure)
+        self._configure()
+        stamped = self.p['use_stamped_cmd_vel']
+        self.cmd_type = TwistStamped if stamped else Twist
+        self.cmd_pub = self.create_publisher(self.cmd_type, 'cmd_vel', 10)
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.trajectory_pub = self.create_publisher(Path, 'trajectory', latched)
+        self.reference_pub = self.create_publisher(PoseStamped, 'reference', 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(Path, 'path', self._on_path, 10)
+        self.pose_topic = self.resolve_topic_name(self.p['pose_topic'])
+        # The pose source's type from the graph, on the steady clock (before any /clock).
+        self.graph_timer = self.create_timer(0.2, self._find_pose_source,
+                                             clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(1.0, self._publish_diagnostics)
+        self.topic_watch = started(self, 'pose from %s, traction mu %g x margin %g' % (
+            self.pose_topic, self.p['traction_coefficient'], self.p['traction_margin']),
+            [sole_publisher('cmd_vel', 'node commanding cmd_vel (teleop, a second follower)')])
+
+    # Parameters ------------------------------------------------------------------------
+
+    def _configure(self):
+        p = self.p = {name: self.get_parameter(name).value for name in self.p}
+        kinematics = MecanumKinematics(p['wheel_radius'], p['half_track_width'],
+                                       p['half_wheelbase'])
+        traction = Traction(p['half_track_width'], p['half_wheelbase'], p['mass'],
+                            p['inertia_z'], p['center_of_mass'], p['traction_coefficient'],
+                            p['traction_margin'])
+        self.bounds = Bounds(kinematics, p['max_wheel_speed'],
+                             tuple(p[a + '.max_velocity'] for a in _AXES),
+                             tuple(p[a + '.max_acceleration'] for a in _AXES), traction)
+        gains = (p['position_gain'], p['yaw_gain'], list(p['goal_tolerance']), p['pose_timeout'],
+                 p['reference_smoothing'], p['command_latency'])
+        if self.follower is None:
+            self.follower = Follower(*gains)
+        else:  # the path being followed carries on; new paths are timed with the new bounds
+            self.follower.configure(*gains)
+        period = 1.0 / p['command_rate']
+        if self.timer is None or abs(self.timer.timer_period_ns - period * 1e9) > 1:
+            if self.timer is not None:
+                self.destroy_timer(self.timer)
+            self.timer = self.create_timer(period, self._tick)
+
+    # The pose source -------------------------------------------------------------------
+
+    def _find_pose_source(self):
+        types = dict(self.get_topic_names_and_types()).get(self.pose_topic, [])
+        known = [t for t in types if t in (ODOMETRY, POSE_STAMPED)]
+        if known:
+            self.pose_type = known[0]
+            self.create_subscription(Odometry if self.pose_type == ODOMETRY else PoseStamped,
+                                     self.p['pose_topic'], self._on_pose, 10)
+            self.destroy_timer(self.graph_timer)
+            self.get_logger().info('pose source %s (%s)' % (self.pose_topic, self.pose_type))
+        elif types:
+            self.bad('pose_type', 'pose source %s is a %s, not a %s or %s: waiting for one'
+                     % (self.pose_topic, ', '.join(types), ODOMETRY, POSE_STAMPED))
+
+    def _on_pose(self, msg):
+        x, y, yaw = reference_pose(self.pose_type, msg)
+        if not all(map(math.isfinite, (x, y, yaw))):
+            self.bad('nan_pose', 'pose on %s not finite' % self.pose_topic)
+            return
+        self.pose_frame = _frame(msg.header.frame_id)
+        measured = stamp_ns(msg.header.stamp) or None
+        if self.pose_type == ODOMETRY:  # its twist (base_link) predicts it to now
+            t = msg.twist.twist
+            v = (t.linear.x, t.linear.y, t.angular.z)
+            if not all(map(math.isfinite, v)):
+                v = (0.0, 0.0, 0.0)
+        else:
+            v = (0.0, 0.0, 0.0)
+        self.pose = Pose(x, y, yaw, self.get_clock().now().nanoseconds, *v, measured)
+
+    # Paths -----------------------------------------------------------------------------
+
+    def _refuse(self, kind, text):
+        self.bad(kind, text + ': path refused, nothing moves')
+
+    def _on_path(self, msg):
+        now_ns = self.get_clock().now().nanoseconds
+        if not msg.poses:
+            if self.follower.schedule is not None:
+                self.get_logger().info('empty path: stopping')
+            self._stop('empty path')
+            return
+        frames = {_frame(msg.header.frame_id)} | {_frame(p.header.frame_id) for p in msg.poses}
+        frames.discard('')
+        if self.pose is None or self.pose_frame is None:
+            return self._refuse('no_pose', 'path: no pose from %s yet, so no start'
+                                % self.pose_topic)
+        if frames and frames != {self.pose_frame}:
+            return self._refuse('frame_mismatch', 'path in frame %s, the pose source %s in %s'
+                                % (', '.join(sorted(frames)), self.pose_topic,
+                                   self.pose_frame or '(none)'))
+        points = [reference_pose(POSE_STAMPED, p) for p in msg.poses]
+        stamps = [stamp_ns(p.header.stamp) for p in msg.poses]
+        try:
+            points, stamps, notes = follow.clean(points, stamps)
+        except PathError as e:
+            return self._refuse(e.kind, str(e))
+        for kind, text in notes:
+            self.bad(kind, text)
+        here = (self.pose.x, self.pose.y, self.pose.yaw)
+        if len(points) == 1:
+            self.bad('single_pose', 'path of one pose: going there')
+        res = self.p['path_resolution']
+        try:
+            if stamps is None:
+                schedule = follow.plan(np.vstack([here, points]), self.bounds, res)
+            else:
+                schedule = follow.retime(points, stamps, self.bounds, res)
+                tol = self.p['goal_tolerance']
+                yaw_off = abs(math.remainder(points[0][2] - here[2], 2 * math.pi))
+                if math.hypot(points[0][0] - here[0], points[0][1] - here[1]) > tol[0] or \
+                        yaw_off > tol[1]:  # get to its start first, then its timing
+                    schedule = follow.plan([here, points[0]], self.bounds, res).then(schedule)
+                if schedule.slowed > 1.0:
+                    self.get_logger().warning(
+                        'timed path faster than the base and the floor allow: slowed %.2fx'
+                        % schedule.slowed)
+        except (ValueError, ArithmeticError) as e:  # a degenerate path (all at one spot)
+            return self._refuse('degenerate_path', 'path cannot be timed (%s)' % e)
+        self.follower.start(schedule, now_ns)
+        self.cross_max = 0.0
+        self.zeros_left = 0
+        shares = ', '.join('%s %.0f %%' % (k, 100 * v) for k, v in schedule.shares().items())
+        self.get_logger().info(
+            'path: %d poses, length %.3f m, planned %.2f s, top speed %.3f m/s, bound by %s '
+            '(%s)' % (len(msg.poses), schedule.length, schedule.duration, schedule.top_speed,
+                      schedule.main_bound() or 'nothing', shares or 'no motion'))
+        self._publish_trajectory(schedule, now_ns)
+
+    def _stop(self, reason):
+        self.follower.stop(reason)
+        self.zeros_left = _ZEROS_AFTER_STOP
+
+    def _publish_trajectory(self, schedule, now_ns):
+        msg = Path()
+        msg.header.frame_id = self.pose_frame
+        msg.header.stamp = self.get_clock().now().to_msg()
+        n = len(schedule.t)
+        for i in np.unique(np.linspace(0, n - 1, min(n, _TRAJECTORY_POINTS)).astype(int)):
+            pose = PoseStamped()
+            pose.header.frame_id = self.pose_frame
+            t_ns = now_ns + int(round(schedule.t[i] * 1e9))
+            pose.header.stamp.sec, pose.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
+            x, y, yaw = schedule.q[i]
+            _fill(pose, x, y, yaw)
+            msg.poses.append(pose)
+        self.trajectory_pub.publish(msg)
+
+    # Commands --------------------------------------------------------------------------
+
+    def _tick(self):
+        now = self.get_clock().now()
+        was = self.follower.state
+        cmd = self.last = self.follower.update(self.pose, now.nanoseconds)
+        if cmd.reference is not None:
+            self.cross_max = max(self.cross_max, abs(cmd.cross_track))
+            ref = PoseStamped()
+            ref.header.frame_id = self.pose_frame or ''
+            ref.header.stamp = now.to_msg()
+            _fill(ref, cmd.reference.x, cmd.reference.y, cmd.reference.yaw)
+            self.reference_pub.publish(ref)
+        moving = cmd.state in (Follower.FOLLOWING, Follower.HOLDING)
+        if not moving and was in (Follower.FOLLOWING, Follower.HOLDING):
+            self.zeros_left = _ZEROS_AFTER_STOP
+            if cmd.state == Follower.STOPPED:
+                self.get_logger().warning('stopped: %s' % cmd.reason)
+            else:
+                self.get_logger().info('path done: within goal_tolerance after %.2f s'
+                                       % self.follower.elapsed(now.nanoseconds))
+        if moving:
+            self._send(cmd.twist, now)
+        elif self.zeros_left > 0:
+            self.zeros_left -= 1
+            self._send((0.0, 0.0, 0.0), now)
+
+    def _send(self, twist, now):
+        if not all(map(math.isfinite, twist)):  # final guard: never a NaN on cmd_vel
+            self.bad('nan_output', 'command not finite: zero sent')
+            twist = (0.0, 0.0, 0.0)
+        msg = self.cmd_type()
+        t = msg.twist if self.cmd_type is TwistStamped else msg
+        if self.cmd_type is TwistStamped:
+            msg.header.stamp = now.to_msg()
+            msg.header.frame_id = 'base_link'
+        t.linear.x, t.linear.y, t.angular.z = (float(v) for v in twist)
+        self.cmd_pub.publish(msg)
+
+    # Diagnostics -----------------------------------------------------------------------
+
+    def _publish_diagnostics(self):
+        now = self.get_clock().now()
+        f, cmd = self.follower, self.last
+        sched = f.schedule
+        state = f.state
+        values = {
+            'state': state,
+            'reason': f.reason,
+            'progress': cmd.progress if cmd is not None else 0.0,
+            'cross_track_error': cmd.cross_track if cmd is not None else 0.0,
+            'along_track_error': cmd.along_track if cmd is not None else 0.0,
+            'cross_track_error_max': self.cross_max,
+            'planned_duration': sched.duration if sched is not None else 0.0,
+            'elapsed': f.elapsed(now.nanoseconds) if sched is not None else 0.0,
+            'finished_after': -1.0 if f.finished_after is None else f.finished_after,
+            'path_length': sched.length if sched is not None else 0.0,
+            'top_speed': sched.top_speed if sched is not None else 0.0,
+            'slowed': sched.slowed if sched is not None else 1.0,
+            'bound': '',
+            'pose_age': (now.nanoseconds - self.pose.stamp_ns) * 1e-9 if self.pose else -1.0,
+            'pose_type': self.pose_type or '',
+            'bad_input_count': self.bad.total,
+        }
+        if sched is not None:
+            t = f.elapsed(now.nanoseconds)
+            values['bound'] = sched.bound[sched.interval(t)] if t < sched.duration and \
+                len(sched.bound) else ''
+            values.update(('bound.' + k, v) for k, v in sched.shares().items())
+        values.update(('bad_input.' + k, v) for k, v in sorted(self.bad.counts.items()))
+        stopped = state == Follower.STOPPED and f.reason == 'pose_timeout'
+        level = DiagnosticStatus.WARN if stopped or self.bad.total else DiagnosticStatus.OK
+        message = state + (' (%s)' % f.reason if f.reason else '')
+        if self.pose_type is None:
+            message += ', no pose source on %s' % self.pose_topic
+        if self.bad.total:
+            message += ', %d bad inputs ignored' % self.bad.total
+        msg = DiagnosticArray()
+        msg.header.stamp = now.to_msg()
+        msg.status = [diagnostic_status(self.get_fully_qualified_name(), level, message, values)]
+        self.diag_pub.publish(msg)
+
+    def destroy_node(self):
+        """Send a zero command, then destroy the node."""
+        try:
+            if self.follower is not None and self.follower.state in (
+                    Follower.FOLLOWING, Follower.HOLDING):
+                self._send((0.0, 0.0, 0.0), self.get_clock().now())
+        except Exception as e:  # noqa: B902 (a context already gone)
+            self.get_logger().warning('no zero cmd_vel on exit: %s' % e)
+        super().destroy_node()
+
+
+def _fill(pose_stamped, x, y, yaw):
+    p = pose_stamped.pose
+    p.position.x, p.position.y = float(x), float(y)
+    p.orientation.z, p.orientation.w = math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+
+
+main = main_for(MecanumFollow)
+
+if __name__ == '__main__':
+    main()

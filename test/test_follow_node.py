@@ -1,0 +1,111 @@
+"""
+mecanum_follow end to end: the real sim, driver and follower as processes, real topics.
+
+The sim owns the clock (faster than real time), driver and follower follow it; the
+follower's pose source is the sim's ground_truth. A short path is followed to within the
+goal tolerance and the status, the trajectory and the reference say so; bad paths are
+refused, counted, and nothing moves.
+"""
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped, Twist
+from mecanum_base.harness import Collector, diagnostics, wait_until
+from mecanum_base.params import BY_NAME
+from nav_msgs.msg import Odometry, Path
+import pytest
+from rclpy.qos import DurabilityPolicy, QoSProfile
+
+RTF = 2.0
+D = {n: p.default for n, p in BY_NAME.items()}
+SIM = {'publish_clock': True, 'real_time_factor': RTF, 'dynamics_model': 'roller_contact',
+       'command_timeout': RTF * D['command_timeout']}
+DRIVER = {'use_sim_time': True, 'cmd_vel_timeout': RTF * D['cmd_vel_timeout'],
+          'feedback_timeout': RTF * D['feedback_timeout']}
+FOLLOWER = {'use_sim_time': True, 'pose_topic': 'ground_truth',
+            'pose_timeout': RTF * D['pose_timeout']}
+
+
+def _path(points, frame='odom'):
+    msg = Path()
+    msg.header.frame_id = frame
+    for x, y, yaw in points:
+        p = PoseStamped()
+        p.header.frame_id = frame
+        p.pose.position.x, p.pose.position.y = float(x), float(y)
+        p.pose.orientation.z, p.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+        msg.poses.append(p)
+    return msg
+
+
+def _start(launch, test_node, ns):
+    procs = [launch('mecanum_sim', namespace=ns, params=SIM),
+             launch('mecanum_driver', namespace=ns, params=DRIVER),
+             launch('mecanum_follow', namespace=ns, params=FOLLOWER)]
+    diag = test_node.collect(DiagnosticArray, '/diagnostics', depth=1000)
+    truth = test_node.collect(Odometry, ns + '/ground_truth', depth=10000)
+    name = ns + '/mecanum_follow'
+    ready = diagnostics(diag, name, lambda v: v.get('pose_type') == 'nav_msgs/msg/Odometry',
+                        timeout=30.0)
+    assert ready is not None, [p.output() for p in procs]
+    pub = test_node.publisher(Path, ns + '/path')
+    assert test_node.wait_for_subscribers(pub)
+    assert truth.wait_count(1)
+    return procs, diag, truth, name, pub
+
+
+def test_a_path_is_followed_to_its_goal(launch, test_node, namespace):
+    procs, diag, truth, name, pub = _start(launch, test_node, namespace)
+    cmd = test_node.collect(Twist, namespace + '/cmd_vel', depth=5000)
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    goal = (0.3, 0.2, 0.5)
+    pub.publish(_path([(0.15, 0.0, 0.0), goal]))
+    done = diagnostics(diag, name, lambda v: v.get('state') == 'done', timeout=30.0)
+    logs = [p.output() for p in procs]
+    assert done is not None, logs
+    assert 0 < done['finished_after'] and done['planned_duration'] > 0
+    assert done['finished_after'] <= done['planned_duration'] + 2.0, done
+    assert 'path: 2 poses, length' in logs[2] and 'bound by' in logs[2], logs[2]
+    # the base is at the goal, by the truth, within goal_tolerance
+    p = truth.last.pose.pose
+    yaw = 2 * math.atan2(p.orientation.z, p.orientation.w)
+    tol = D['goal_tolerance']
+    assert math.hypot(p.position.x - goal[0], p.position.y - goal[1]) <= tol[0] + 0.005
+    assert abs(math.remainder(yaw - goal[2], 2 * math.pi)) <= tol[1] + 0.01
+    assert all(math.isfinite(m.linear.x + m.linear.y + m.angular.z) for m in cmd.messages)
+    assert cmd.messages[-1].linear.x == 0.0 and cmd.messages[-1].angular.z == 0.0
+    # the timed trajectory, latched: a late subscriber gets it, stamped by the schedule
+    traj = Collector()
+    test_node.node.create_subscription(Path, namespace + '/trajectory', traj, latched)
+    assert traj.wait_count(1)
+    stamps = [s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec for s in traj.last.poses]
+    assert len(stamps) > 10 and all(b > a for a, b in zip(stamps, stamps[1:]))
+    assert stamps[-1] - stamps[0] == pytest.approx(done['planned_duration'], rel=1e-3)
+
+
+def test_bad_paths_are_refused_and_nothing_moves(launch, test_node, namespace):
+    procs, diag, truth, name, pub = _start(launch, test_node, namespace)
+    pub.publish(_path([(0.1, 0.0, 0.0), (math.nan, 0.0, 0.0)]))
+    pub.publish(_path([(0.1, 0.0, 0.0), (0.2, 0.0, 0.0)], frame='map'))
+    seen = diagnostics(diag, name, lambda v: v.get('bad_input.not_finite', 0) >= 1
+                       and v.get('bad_input.frame_mismatch', 0) >= 1, timeout=10.0)
+    logs = [p.output() for p in procs]
+    assert seen is not None, logs[2]
+    assert seen['state'] == 'idle' and seen['_level'] == DiagnosticStatus.WARN
+    assert 'path in frame map, the pose source' in logs[2]
+    assert 'path refused, nothing moves' in logs[2]
+    assert wait_until(lambda: len(truth) > 50, 10.0)
+    moved = max(math.hypot(m.pose.pose.position.x, m.pose.pose.position.y)
+                for m in truth.messages)
+    assert moved < 1e-3
+    # an empty path stops a path being followed
+    pub.publish(_path([(3.0, 0.0, 0.0)]))  # one pose: a go-to, about 3 s
+    assert diagnostics(diag, name, lambda v: v.get('state') == 'following', 10.0) is not None
+    pub.publish(Path())
+    stopped = diagnostics(diag, name, lambda v: v.get('state') == 'stopped', 10.0)
+    assert stopped is not None and stopped['reason'] == 'empty path'
+    assert stopped['bad_input.single_pose'] == 1
+    assert truth.wait_for(lambda m: abs(m.twist.twist.linear.x) < 1e-3
+                          and m.pose.pose.position.x > 0.01, 10.0) is not None
+    assert truth.last.pose.pose.position.x < 2.5  # stopped on the way
