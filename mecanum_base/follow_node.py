@@ -26,6 +26,9 @@ from .ros_runtime import main_for
 from .traction import Traction
 
 _AXES = ('linear.x', 'linear.y', 'angular.z')
+# Every kind of bad input, all counted in /diagnostics from the start (0 until one comes).
+KINDS = ('not_finite', 'frame_mismatch', 'no_pose', 'repeated_poses', 'stamps_not_increasing',
+         'single_pose', 'degenerate_path', 'pose_type', 'nan_pose', 'nan_output')
 _ZEROS_AFTER_STOP = 3   # zero commands sent when the follower stops moving the base
 _TRAJECTORY_POINTS = 2000  # at most this many poses on `trajectory`
 
@@ -268,8 +271,9 @@ class MecanumFollow(Node):
             t = f.elapsed(now.nanoseconds)
             values['bound'] = sched.bound[sched.interval(t)] if t < sched.duration and \
                 len(sched.bound) else ''
-            values.update(('bound.' + k, v) for k, v in sched.shares().items())
-        values.update(('bad_input.' + k, v) for k, v in sorted(self.bad.counts.items()))
+        shares = sched.shares() if sched is not None else {}
+        values.update(('bound.' + k, shares.get(k, 0.0)) for k in follow.BOUNDS)
+        values.update(('bad_input.' + k, self.bad.counts.get(k, 0)) for k in KINDS)
         stopped = state == Follower.STOPPED and f.reason == 'pose_timeout'
         level = DiagnosticStatus.WARN if stopped or self.bad.total else DiagnosticStatus.OK
         message = state + (' (%s)' % f.reason if f.reason else '')

@@ -3,14 +3,15 @@ rclpy glue for the one parameter schema (params.py): declaration, descriptors, r
 
 A node calls declare_schema(node, role, on_change) once in its __init__: every parameter of
 its role is declared with the schema's description and range, a refused value stops the node
-at start-up and is refused with the schema's reason at run time.
+at start-up and is refused with the schema's reason at run time; an override it does not
+know (a typo) is warned about, naming it.
 """
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.parameter import Parameter
 
-from .params import for_node, refusal
+from .params import BY_NAME, for_node, refusal
 
 _READ_ONLY = ('use_stamped_cmd_vel', 'publish_clock', 'robots', 'initial_pose', 'pose_topic')
 
@@ -101,7 +102,9 @@ def declare_schema(node, role, on_change, scopes=lambda values: {}):
         node.declare_parameter(name, spec.default, _descriptor(spec))
     values = {name: _value(node, name) for name in known}
     scoped = {}
+    scoped_prefixes = []
     for prefix, names in scopes(values).items():
+        scoped_prefixes.append(prefix)
         for name in names:
             if prefix + '.' + name in overrides:
                 scoped[prefix + '.' + name] = known[name]
@@ -114,8 +117,26 @@ def declare_schema(node, role, on_change, scopes=lambda values: {}):
     for name, spec in scoped.items():
         node.declare_parameter(name, spec.default, _descriptor(spec))
         values[name] = _value(node, name)
+    for name in unknown_overrides(node, overrides, scoped_prefixes):
+        logger.warning('parameter %s: given, but %s has no such parameter (a typo?); ignored'
+                       % (name, node.get_fully_qualified_name()))
     node.add_post_set_parameters_callback(lambda parameters: on_change())
     return values
+
+
+def unknown_overrides(node, overrides, prefixes=()):
+    """
+    List the parameter overrides (-p, --params-file) the node neither declared nor knows.
+
+    rclpy keeps an override of an undeclared parameter without a word (the nodes run with
+    allow_undeclared_parameters and automatically_declare_parameters_from_overrides off), so
+    a typo (wheel_raduis:=0.04) would leave the default in force. A name of the schema that
+    another node declares is no typo: one file (under /**) serves every node; a name under
+    one of the prefixes is warned about where the prefix is (declare_schema's scopes).
+    """
+    return sorted(name for name in overrides
+                  if not node.has_parameter(name) and name not in BY_NAME
+                  and not any(name.startswith(p + '.') for p in prefixes))
 
 
 def _value(node, name):

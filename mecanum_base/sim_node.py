@@ -29,6 +29,7 @@ from .params import SIM
 from .ros_common import BadInput, diagnostic_status, sole_publisher, started, unchecked
 from .ros_params import declare_schema
 from .ros_runtime import main_for
+from .stamps import set_stamp
 
 _CHUNK = 0.02  # longest a tick computes before the executor gets to run [wall s]
 _WATCH_PERIOD = 0.05  # how often the steady watchdog looks at the node clock [wall s]
@@ -49,7 +50,7 @@ class _Robot:
     def __init__(self, node, index, name):
         self.index, self.name = index, name
         self.prefix = name + '/' if name else ''
-        self.bad = BadInput(node.get_logger())
+        self.bad = BadInput(node.get_logger(), ('command_length', 'nan_command'))
         self.last_command = None   # sim time of the last good command
         self.watchdog_trips = 0
         self.status_name = node.get_fully_qualified_name() + (': ' + name if name else '')
@@ -125,6 +126,8 @@ class MecanumSim(Node):
             rules += [sole_publisher(r.prefix + 'wheel_states',
                                      'mecanum_sim or wheel feedback node'),
                       sole_publisher(r.prefix + 'wheel_commands', 'mecanum_driver')]
+        if self.own_time:  # a second simulation owning the time: /clock steps back and forth
+            rules.append(sole_publisher('/clock', 'simulation owning the time'))
         fleet = ', a fleet of %d (%s)' % (len(self.robots), ', '.join(self.p['robots'])) \
             if self.p['robots'] else ''
         self.topic_watch = started(self, 'time from %s%s' % (
@@ -259,7 +262,7 @@ class MecanumSim(Node):
             ns = round(self.fleet.time * 1e9)
         else:
             ns = self._anchor_ns + round((self.fleet.time - self._anchor_sim) * 1e9)
-        self.stamp.sec, self.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+        set_stamp(self.stamp, ns)
 
     def _publish_feedback(self):
         fleet = self.fleet
