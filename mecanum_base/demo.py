@@ -328,7 +328,13 @@ def main(args=None):
     ap.add_argument('--namespace', default='/mecanum_demo')
     ap.add_argument('--record', metavar='FILE.mcap',
                     help='record every topic of the runs as a rosbag2 MCAP (mecanum_base.bag)')
+    ap.add_argument('--follow', action='store_true',
+                    help='instead: the path follower compared three ways on a slippery floor '
+                         '(mecanum_base.follow_demo; about 3 minutes at --speed 1)')
     opts, ros_args = ap.parse_known_args(args)
+    if opts.follow:
+        from . import follow_demo
+        return follow_demo.demo(opts, ros_args, _start)
     if opts.record and bag.missing_mcap():
         print('mecanum_demo: error: --record: %s' % bag.missing_mcap(), file=sys.stderr)
         return 1

@@ -533,7 +533,7 @@ class Follower:
         if norm <= 1e-9:  # a spin in place: the whole distance is off the path
             along, cross = 0.0, math.hypot(ex, ey)
         progress = ref.s / sched.length if sched.length > 0 else 1.0
-        if t >= sched.duration:
+        if t >= sched.duration + 0.5 * self.smoothing:  # the reference has come to rest
             pos_tol, yaw_tol = self.goal_tolerance
             if math.hypot(ex, ey) <= pos_tol and abs(eyaw) <= yaw_tol:
                 self.state, self.reason = self.DONE, ''

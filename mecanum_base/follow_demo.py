@@ -298,3 +298,51 @@ def run_case(case, mu, speed, start, namespace):
     result = analyse(run, label, path_name, mode, feedback, mu, planned)
     run.destroy_node()
     return result
+
+
+class _Process:
+    """A node process of the demo's (a Popen): stop() is Ctrl-C, then a kill if it hangs."""
+
+    def __init__(self, popen):
+        self.popen = popen
+
+    def stop(self):
+        import signal
+        import subprocess
+        if self.popen.poll() is None:
+            self.popen.send_signal(signal.SIGINT)
+        try:
+            self.popen.wait(10)
+        except subprocess.TimeoutExpired:
+            self.popen.kill()
+
+
+def demo(opts, ros_args, start_module, mu=0.3):
+    """
+    Run the comparison for `mecanum_demo --follow`: the table, and with opts.plot the figure.
+
+    start_module(module, namespace, params) starts a node process (demo._start).
+    """
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    def start(executable, namespace, params):
+        return _Process(start_module(MODULES[executable], namespace, {
+            k: (str(v).lower() if isinstance(v, bool) else v) for k, v in params.items()}))
+
+    rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
+    results = []
+    try:
+        for n, case in enumerate(cases(mu)):
+            print(case[0], flush=True)
+            results.append(run_case(case, mu, opts.speed, start,
+                                    '%s/follow%d' % (opts.namespace.rstrip('/'), n)))
+            print('  ' + table(results[-1:])[1].strip(), flush=True)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        rclpy.try_shutdown()
+    print('\n' + '\n'.join(table(results)))
+    if opts.plot and results:
+        plot(results, opts.plot)
+    return 0
