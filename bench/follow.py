@@ -32,6 +32,11 @@ def _pick(results, **kw):
     return next(r for r in results if all(getattr(r, k) == v for k, v in kw.items()))
 
 
+def _ratio(a, b):
+    """Word a / b; 'more than 1000x' where b is below 0.01 mm (no slip at all)."""
+    return '%.1fx' % (a / b) if b > 1e-5 else 'more than 1000x (below 0.01 mm: no slip)'
+
+
 def targets(results):
     """Check the targets on the figure-eight at mu 0.3; return lines of the verdicts."""
     out = []
@@ -45,11 +50,13 @@ def targets(results):
         ('cross-track max <= 15 mm', '%.2f mm' % (i.cross_max * 1e3), i.cross_max <= 0.015),
         ('lap time within 1.15x of the planned one', '%.2f s / %.2f s = %.3f' % (
             i.lap, i.planned, i.lap / i.planned), i.lap / i.planned <= 1.15),
-        ('max error >= 5x lower than (ii) at the same lap time', '%.1fx' % (
-            ii.cross_max / i.cross_max), ii.cross_max >= 5 * i.cross_max),
+        ('max error >= 5x lower than (ii) at the same lap time',
+         '%.2f mm vs %.2f mm: %s' % (i.cross_max * 1e3, ii.cross_max * 1e3,
+                                     _ratio(ii.cross_max, i.cross_max)),
+         ii.cross_max >= 5 * i.cross_max),
         ('odom feedback: final odometry error >= 5x lower than (ii)', '%.2f mm vs %.2f mm: '
-         '%.1fx' % (io.final_odom_error * 1e3, iio.final_odom_error * 1e3,
-                    iio.final_odom_error / io.final_odom_error),
+         '%s' % (io.final_odom_error * 1e3, iio.final_odom_error * 1e3,
+                 _ratio(iio.final_odom_error, io.final_odom_error)),
          iio.final_odom_error >= 5 * io.final_odom_error),
     ]
     for what, value, ok in checks:
@@ -82,7 +89,12 @@ def main():
     lines += ['', 'Lap: from the path sent to the follower within goal_tolerance (open loop: '
               "none, `-`); plan: the schedule's own duration; rms / max: the true pose's "
               'distance from the path over the lap; odom: odometry against the truth at the '
-              'end. (ii) is timed at a constant speed for the same planned lap as (i).', '',
+              'end. (ii) is timed at a constant speed for the same planned lap as (i), by the '
+              'same tracking law and gains without the reference smoothing (a follower that knows '
+              'nothing of traction); where a constant speed is past even mu 10 (the right '
+              'angles) the follower slows it, so its lap is longer there. One run each: they '
+              'vary from run to run with the load of the machine (the latency of the pipeline '
+              'of three processes).', '',
               '```']
     lines += follow_demo.table(results)
     lines += ['```', '', '## Targets (figure-eight, mu 0.3)', '', '| target | measured | |',

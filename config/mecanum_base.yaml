@@ -62,6 +62,6 @@
     pose_timeout: 0.5  # no pose for this long [s]: zero command, the path is dropped
     position_gain: 4.0  # feedback on the position error [1/s] (v = v_ref + gain * error)
     yaw_gain: 4.0  # feedback on the yaw error [1/s]
-    reference_smoothing: 0.2  # the reference is the schedule averaged over this window [s], centred: its steps of acceleration become ramps the speed loops follow; 0 is off
-    command_latency: 0.02  # how long a command takes to move the wheels [s]: the pose is predicted with its twist to then, and compared with the reference of then
+    reference_smoothing: 0.4  # the reference is the schedule averaged over this window [s], centred: its steps of acceleration become ramps the speed loops follow; 0 is off
+    command_latency: 0.01  # how long a command takes to move the wheels [s]: the pose is predicted with its twist to then, and compared with the reference of then
     path_resolution: 0.01  # longest interval of the timing [m of (x, y, (a + b) yaw)]; a turn at a pose is taken within it

@@ -460,6 +460,7 @@ class Follower:
         the reference of then.
         """
         self.smoothing, self.latency = float(smoothing), float(latency)
+        self.smooth_pose = True
         self.position_gain, self.yaw_gain = float(position_gain), float(yaw_gain)
         self.goal_tolerance = tuple(float(v) for v in goal_tolerance)
         self.pose_timeout_ns = round(float(pose_timeout) * 1e9)
@@ -493,11 +494,14 @@ class Follower:
         if w <= 0.0:
             return sched.at(t)
         refs = [sched.at(t + w * f) for f in _WINDOW]
-        yaw0 = refs[len(refs) // 2].yaw
-        mean = np.mean([(r.x, r.y, wrap_angle(r.yaw - yaw0), r.vx, r.vy, r.wz, r.s)
+        mid = refs[len(refs) // 2]
+        if not self.smooth_pose:
+            vx, vy, wz = np.mean([(r.vx, r.vy, r.wz) for r in refs], axis=0).tolist()
+            return mid._replace(vx=vx, vy=vy, wz=wz)
+        mean = np.mean([(r.x, r.y, wrap_angle(r.yaw - mid.yaw), r.vx, r.vy, r.wz, r.s)
                         for r in refs], axis=0)
         x, y, dyaw, vx, vy, wz, s = mean.tolist()
-        return Reference(x, y, yaw0 + dyaw, vx, vy, wz, s)
+        return Reference(x, y, mid.yaw + dyaw, vx, vy, wz, s)
 
     def _predicted(self, pose, now_ns):
         """Move the pose on with its twist from when it was measured to now + latency."""
@@ -522,7 +526,8 @@ class Follower:
             self.stop('pose_timeout')
             return Command(zero, self.state, self.reason, None, 0.0, 0.0, 0.0)
         pose = self._predicted(pose, now_ns)
-        t = self.elapsed(now_ns) + self.latency
+        # the schedule starts half a smoothing window after the path: its mean starts at rest
+        t = self.elapsed(now_ns) - 0.5 * self.smoothing + self.latency
         ref = self.reference(t)
         ex, ey = ref.x - pose.x, ref.y - pose.y
         eyaw = wrap_angle(ref.yaw - pose.yaw)
@@ -537,7 +542,7 @@ class Follower:
             pos_tol, yaw_tol = self.goal_tolerance
             if math.hypot(ex, ey) <= pos_tol and abs(eyaw) <= yaw_tol:
                 self.state, self.reason = self.DONE, ''
-                self.finished_after = t
+                self.finished_after = self.elapsed(now_ns)
                 return Command(zero, self.state, '', ref, cross, along, 1.0)
             self.state = self.HOLDING
         # v = R(yaw)^T (pdot_ref + k_p e), wz = wz_ref + k_yaw e_yaw

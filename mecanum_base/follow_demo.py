@@ -4,9 +4,11 @@ The follower's comparison, for `mecanum_demo --follow` and bench/follow.py.
 Each run starts mecanum_sim (roller_contact, owning the clock), mecanum_driver and
 mecanum_follow (use_sim_time) as processes, publishes one path and records the true pose
 (ground_truth), the odometry and the follower's status until it is done (or a timeout).
-Three ways (MODES): (i) traction-aware timing, (ii) the same follower on a timed path of
-constant speed with the same planned lap time (a follower told the floor grips: mu 10, so
-nothing slows it), (iii) open loop: the traction-aware timing, feedforward only (gains 0).
+Three ways (MODES): (i) traction-aware timing, (ii) the same tracking law and gains on a
+timed path of constant speed with the same planned lap time, by a follower that knows
+nothing of traction (told the floor grips, mu 10, so nothing slows it, and without the
+reference smoothing, which exists for the traction-limited schedule's steps of
+acceleration), (iii) open loop: the traction-aware timing, feedforward only (gains 0).
 Frames: the paths and poses in odom (the sim's ground_truth and the driver's odom share it).
 """
 
@@ -174,6 +176,8 @@ def node_parameters(mode, feedback, mu, speed):
     follower = {'use_sim_time': True, 'pose_topic': feedback, 'command_rate': COMMAND_RATE,
                 'traction_coefficient': float(GRIPPY if mode == 'ii' else mu),
                 'pose_timeout': BY_NAME['pose_timeout'].default * stretch}
+    if mode == 'ii':  # knows nothing of traction: nor smooths what it is given
+        follower.update(reference_smoothing=0.0)
     if mode == 'iii':
         follower.update(position_gain=0.0, yaw_gain=0.0)
     return sim, driver, follower
@@ -264,6 +268,7 @@ def plot(results, path):
         ax_e.set_xlabel('time since the path was sent [s]')
         ax_e.set_ylabel('distance of the true pose from the path [mm]')
         ax_e.set_yscale('log')
+        ax_e.set_ylim(0.1, 1000.0)
         ax_e.grid(True)
         ax_e.legend(fontsize='small')
     fig.suptitle('(i) traction-aware, (ii) constant speed at the same lap time, '

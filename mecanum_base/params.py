@@ -356,11 +356,11 @@ SCHEMA = (
           frozenset((FOLLOW,)), bounds=(0.0, 100.0)),
     Param('yaw_gain', 4.0, 'feedback on the yaw error [1/s]', frozenset((FOLLOW,)),
           bounds=(0.0, 100.0)),
-    Param('reference_smoothing', 0.2,
+    Param('reference_smoothing', 0.4,
           'the reference is the schedule averaged over this window [s], centred: its steps '
           'of acceleration become ramps the speed loops follow; 0 is off',
           frozenset((FOLLOW,)), bounds=(0.0, 10.0)),
-    Param('command_latency', 0.02,
+    Param('command_latency', 0.01,
           'how long a command takes to move the wheels [s]: the pose is predicted with its '
           'twist to then, and compared with the reference of then', frozenset((FOLLOW,)),
           bounds=(0.0, 1.0)),

@@ -247,3 +247,45 @@ def test_a_silent_pose_source_stops_with_its_reason():
     assert cmd.state == 'stopped' and cmd.reason == 'pose_timeout' and cmd.twist == (0, 0, 0)
     assert f.update(None, 700_000_000).twist == (0.0, 0.0, 0.0)
     assert Follower(4.0, 4.0, (0.005, 0.01), 0.5).update(None, 0).state == 'idle'
+
+
+def test_the_smoothed_reference_starts_and_ends_at_rest_and_keeps_traction():
+    s = plan(lemniscate(800), _bounds(), 0.01)
+    w = 0.4
+    f = Follower(4.0, 4.0, (0.005, 0.01), 0.5, smoothing=w)
+    f.start(s, 0)
+    start, end = f.reference(-0.5 * w), f.reference(s.duration + 0.5 * w)
+    assert (start.vx, start.vy, start.wz) == (0.0, 0.0, 0.0)
+    assert (end.vx, end.vy, end.wz) == (0.0, 0.0, 0.0)
+    assert (end.x, end.y) == pytest.approx(tuple(s.q[-1, :2]), abs=1e-12)
+    # a mean of accelerations inside the (convex) polytope is inside it: the finite
+    # differences of the smoothed twist stay within the margin's polytope, up to the
+    # midpoint rule's error
+    margined = _traction()
+    ts = np.linspace(-0.5 * w, s.duration + 0.5 * w, 3000)
+    refs = [f.reference(t) for t in ts]
+    dt = ts[1] - ts[0]
+    worst = max(1.0 / margined.scale(((b.vx - a.vx) / dt, (b.vy - a.vy) / dt, 0.0))
+                for a, b in zip(refs[:-1], refs[1:]) if (b.vx, b.vy) != (a.vx, a.vy))
+    assert worst < 1.05
+    # it stays near the path: a mean of the points of an arc lies inside its chord, at most
+    # the sagitta L^2 / (8 R) off, L <= top speed x w, R >= 1 m (the tips)
+    from mecanum_base.follow_demo import cross_track
+    dense = lemniscate(8000)[:, :2]
+    off = cross_track([(r.x, r.y) for r in refs], dense)
+    assert np.max(off) <= (s.top_speed * w) ** 2 / (8 * 1.0)
+
+
+def test_the_pose_is_predicted_over_its_age_and_the_latency():
+    s = plan([[0, 0, 0], [1.0, 0, 0]], _bounds(), 0.01)
+    f = Follower(1.0, 1.0, (0.005, 0.01), 0.5, latency=0.05)
+    f.start(s, 0)
+    # measured 0.05 s ago moving at 1 m/s along x: predicted 0.1 m on, at the reference
+    # of 0.05 s from now
+    now = 500_000_000
+    cmd = f.update(Pose(0.0, 0.0, 0.0, now, 1.0, 0.0, 0.0, now - 50_000_000), now)
+    ref = s.at(0.55)
+    assert cmd.twist[0] == pytest.approx(ref.vx + (ref.x - 0.1), rel=1e-9)
+    # a stamp from another clock (older than 0.1 s) is not trusted: only the latency
+    cmd = f.update(Pose(0.0, 0.0, 0.0, now, 1.0, 0.0, 0.0, now - 10_000_000_000), now)
+    assert cmd.twist[0] == pytest.approx(ref.vx + (ref.x - 0.05), rel=1e-9)
