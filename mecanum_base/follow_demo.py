@@ -29,6 +29,7 @@ from .follow import Bounds, plan
 from .kinematics import MecanumKinematics
 from .odometry import yaw_of_quaternion
 from .params import BY_NAME
+from .stamps import set_stamp
 from .traction import Traction
 
 MODES = (('i', 'traction-aware'), ('ii', 'constant speed, same lap'), ('iii', 'open loop'))
@@ -153,8 +154,7 @@ class FollowRun(Node):
             pose = PoseStamped()
             pose.header.frame_id = 'odom'
             if self.stamps is not None:
-                pose.header.stamp.sec, pose.header.stamp.nanosec = divmod(
-                    int(self.stamps[i]), 1_000_000_000)
+                set_stamp(pose.header.stamp, self.stamps[i])
             pose.pose.position.x, pose.pose.position.y = float(x), float(y)
             pose.pose.orientation.z = math.sin(0.5 * yaw)
             pose.pose.orientation.w = math.cos(0.5 * yaw)

@@ -16,13 +16,14 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
 
 from . import follow
-from .calibrate_node import ODOMETRY, POSE_STAMPED, reference_pose, stamp_ns
+from .calibrate_fit import ODOMETRY, POSE_STAMPED, reference_pose
 from .follow import Bounds, Follower, PathError, Pose
 from .kinematics import MecanumKinematics
 from .params import FOLLOW
 from .ros_common import BadInput, diagnostic_status, sole_publisher, started
 from .ros_params import declare_schema
 from .ros_runtime import main_for
+from .stamps import set_stamp, stamp_ns
 from .traction import Traction
 
 _AXES = ('linear.x', 'linear.y', 'angular.z')
@@ -197,7 +198,7 @@ class MecanumFollow(Node):
             pose = PoseStamped()
             pose.header.frame_id = self.pose_frame
             t_ns = now_ns + int(round(schedule.t[i] * 1e9))
-            pose.header.stamp.sec, pose.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
+            set_stamp(pose.header.stamp, t_ns)
             x, y, yaw = schedule.q[i]
             _fill(pose, x, y, yaw)
             msg.poses.append(pose)

@@ -172,7 +172,7 @@ class MecanumSim(Node):
                 self.fleet.configure(r.index, **{k: values[k] for k in PER_ROBOT + SHARED})
         for r, values in zip(self.robots, per_robot):
             r.configure(values, self.stamp)
-        self.clock_watch.timeout_ns = round(min(v['command_timeout'] for v in per_robot) * 1e9)
+        self.clock_watch.configure(round(min(v['command_timeout'] for v in per_robot) * 1e9))
         timing = tuple(p[k] for k in _TIMING)
         if timing != self.timing:
             self.timing = timing
