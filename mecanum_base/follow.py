@@ -56,6 +56,7 @@ BOUNDS = (WHEEL_SPEED, VELOCITY, ACCELERATION, TRACTION, TIMING)
 Pose = namedtuple('Pose', 'x y yaw stamp_ns vx vy wz measured_ns',
                   defaults=(0.0, 0.0, 0.0, None))
 _MAX_PREDICTION = 0.1  # s: a pose older than this by its stamp is taken as it is (clocks off)
+_STOP_TIME = 0.1  # s: about how long the wheels' speed loops take to stop the base
 Reference = namedtuple('Reference', 'x y yaw vx vy wz s')  # pose, world-frame twist, s
 Command = namedtuple('Command', 'twist state reason reference cross_track along_track '
                                 'progress')
@@ -540,7 +541,10 @@ class Follower:
         progress = ref.s / sched.length if sched.length > 0 else 1.0
         if t >= sched.duration + 0.5 * self.smoothing:  # the reference has come to rest
             pos_tol, yaw_tol = self.goal_tolerance
-            if math.hypot(ex, ey) <= pos_tol and abs(eyaw) <= yaw_tol:
+            # within tolerance, and slow enough to stop within it once the command is zero
+            slow = math.hypot(pose.vx, pose.vy) * _STOP_TIME <= pos_tol and \
+                abs(pose.wz) * _STOP_TIME <= yaw_tol
+            if math.hypot(ex, ey) <= pos_tol and abs(eyaw) <= yaw_tol and slow:
                 self.state, self.reason = self.DONE, ''
                 self.finished_after = self.elapsed(now_ns)
                 return Command(zero, self.state, '', ref, cross, along, 1.0)
