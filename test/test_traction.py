@@ -36,7 +36,8 @@ def _drive(body, traction, q, steps=30, twist=(0.0, 0.0, 0.0)):
     """
     Step the body with the torques for centre-of-mass acceleration q; return slid, q seen.
 
-    u_i = Iw (w+_i - w_i)/h + d w_i + (r/sqrt2) lambda_i, lambda = the polytope's forces:
+    u_i = Iw (w+_i - w_i)/h + d w+_i + (r/sqrt2) lambda_i (contact.py's viscous friction is
+    implicit), lambda = the polytope's forces:
     with those torques the stick solution of contact.py's step is exactly q. The loads start
     as those of q (a steady acceleration: the load transfer of the last step's).
     """
@@ -50,7 +51,7 @@ def _drive(body, traction, q, steps=30, twist=(0.0, 0.0, 0.0)):
         nu_rot = body._rotated(body.nu)
         v_next = nu_rot[:3] + h * np.asarray(q)
         w, w_next = body.nu[3:], body.G @ v_next
-        u = body.wheel_inertia * (w_next - w) / h + body.viscous_friction * w + \
+        u = body.wheel_inertia * (w_next - w) / h + body.viscous_friction * w_next + \
             r * math.sqrt(0.5) * lam
         body.step(u)
         slid = slid or bool(body.sliding.any())
