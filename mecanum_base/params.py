@@ -1,8 +1,10 @@
 """
-The one parameter schema of both nodes: names, defaults, descriptions, ranges, checks.
+The one parameter schema of every node: names, defaults, descriptions, ranges, checks.
 
 Pure Python. config/mecanum_base.yaml holds the same names under `/**`, so one file serves
-both nodes; each node declares the parameters whose `nodes` include it.
+every node (driver, sim, follower); each declares the parameters whose `nodes` include it:
+the follower shares the geometry and the limits with the driver, the body's mass and centre
+of mass with the sim.
 
 Ranges are physical (a wheel radius of 1 mm to 2 m, rates of 1 Hz and up, bounded speeds),
 not merely positive, so that no combination the schema accepts can overflow: with
@@ -16,9 +18,15 @@ from dataclasses import dataclass, field
 import math
 from typing import Callable, Optional, Tuple
 
+import numpy as np
+
 DRIVER = 'driver'
 SIM = 'sim'
+FOLLOW = 'follow'
 BOTH = frozenset((DRIVER, SIM))
+ALL = frozenset((DRIVER, SIM, FOLLOW))
+DRIVER_FOLLOW = frozenset((DRIVER, FOLLOW))
+SIM_FOLLOW = frozenset((SIM, FOLLOW))
 DYNAMICS_MODELS = ('paper', 'rigid_body', 'roller_contact')
 
 
@@ -79,6 +87,14 @@ def four_radius_scales(v):
     return None
 
 
+def goal_tolerance_pair(v):
+    """Reason v is refused, or None."""
+    values = list(v)
+    if len(values) != 2 or not all(_finite(x) and 0 < x <= 10.0 for x in values):
+        return 'must be 2 finite numbers [position m, yaw rad], each > 0 and <= 10'
+    return None
+
+
 def pose_2d(v):
     """Reason v is refused, or None."""
     values = list(v)
@@ -99,6 +115,17 @@ def robot_names(v):
                 and all(c.isalnum() or c == '_' for c in n)):
             return ('must be names of letters, digits and _ (not starting with a digit), '
                     'each a namespace: %r is not' % n)
+    return None
+
+
+ROLLER_ANGLE_RANGE = (10.0, 80.0)
+
+
+def roller_angles(v):
+    """Reason v is refused, or None."""
+    values, (lo, hi) = list(v), ROLLER_ANGLE_RANGE
+    if len(values) not in (1, 4) or not all(_finite(x) and lo <= x <= hi for x in values):
+        return 'must be 1 or 4 angles from %g to %g degrees' % (lo, hi)
     return None
 
 
@@ -193,13 +220,13 @@ _WHEEL_NAMES = ['front_right_wheel_joint', 'front_left_wheel_joint',
 
 SCHEMA = (
     # Geometry, shared.
-    Param('wheel_radius', 0.05, 'wheel radius r [m]', BOTH, bounds=(0.001, 2.0)),
+    Param('wheel_radius', 0.05, 'wheel radius r [m]', ALL, bounds=(0.001, 2.0)),
     Param('half_track_width', 0.2,
           'a: half the track width, lateral distance wheel contact to centre [m]',
-          BOTH, bounds=(0.001, 10.0)),
+          ALL, bounds=(0.001, 10.0)),
     Param('half_wheelbase', 0.15,
           'b: half the wheelbase, longitudinal distance wheel contact to centre [m]',
-          BOTH, bounds=(0.001, 10.0)),
+          ALL, bounds=(0.001, 10.0)),
     Param('wheel_joint_names', _WHEEL_NAMES,
           'joint names in wheel order: front-right, front-left, rear-left, rear-right',
           BOTH, four_unique_names),
@@ -207,23 +234,24 @@ SCHEMA = (
     Param('cmd_vel_timeout', 0.5,
           'no cmd_vel for this long [s] and the wheels are commanded to zero; 0 disables',
           frozenset((DRIVER,)), bounds=(0.0, 3600.0)),
-    Param('command_rate', 50.0, 'rate of the steady wheel_commands stream [Hz]',
-          frozenset((DRIVER,)), bounds=(1.0, 1000.0)),
+    Param('command_rate', 50.0,
+          'rate of the steady wheel_commands stream (follower: of cmd_vel) [Hz]',
+          DRIVER_FOLLOW, bounds=(1.0, 1000.0)),
     Param('max_wheel_speed', 30.0,
           'largest wheel speed commanded [rad/s]; a faster command is scaled down as a whole',
-          frozenset((DRIVER,)), bounds=(0.01, 1.0e4)),
+          DRIVER_FOLLOW, bounds=(0.01, 1.0e4)),
     Param('linear.x.max_velocity', 0.0, 'body limit on |vx| [m/s]; 0 is off',
-          frozenset((DRIVER,)), bounds=(0.0, 100.0)),
+          DRIVER_FOLLOW, bounds=(0.0, 100.0)),
     Param('linear.y.max_velocity', 0.0, 'body limit on |vy| [m/s]; 0 is off',
-          frozenset((DRIVER,)), bounds=(0.0, 100.0)),
+          DRIVER_FOLLOW, bounds=(0.0, 100.0)),
     Param('angular.z.max_velocity', 0.0, 'body limit on |wz| [rad/s]; 0 is off',
-          frozenset((DRIVER,)), bounds=(0.0, 1000.0)),
+          DRIVER_FOLLOW, bounds=(0.0, 1000.0)),
     Param('linear.x.max_acceleration', 0.0, 'body limit on |dvx/dt| [m/s^2]; 0 is off',
-          frozenset((DRIVER,)), bounds=(0.0, 1000.0)),
+          DRIVER_FOLLOW, bounds=(0.0, 1000.0)),
     Param('linear.y.max_acceleration', 0.0, 'body limit on |dvy/dt| [m/s^2]; 0 is off',
-          frozenset((DRIVER,)), bounds=(0.0, 1000.0)),
+          DRIVER_FOLLOW, bounds=(0.0, 1000.0)),
     Param('angular.z.max_acceleration', 0.0, 'body limit on |dwz/dt| [rad/s^2]; 0 is off',
-          frozenset((DRIVER,)), bounds=(0.0, 1.0e4)),
+          DRIVER_FOLLOW, bounds=(0.0, 1.0e4)),
     Param('feedback_timeout', 0.5,
           'a wheel_states interval longer than this [s] is a gap: integrated as one arc '
           'from positions, not from speeds only',
@@ -252,7 +280,7 @@ SCHEMA = (
           bounds=(0.0, 1.0e6)),
     Param('use_stamped_cmd_vel', False,
           'cmd_vel is geometry_msgs/TwistStamped instead of Twist (read at start-up)',
-          frozenset((DRIVER,))),
+          DRIVER_FOLLOW),
     # Driver: the calibrated kinematics (mecanum_calibrate fits them; docs/calibration.md).
     Param('wheel_radius_scale', [1.0, 1.0, 1.0, 1.0],
           'effective radius of each wheel relative to wheel_radius, in wheel order',
@@ -264,9 +292,9 @@ SCHEMA = (
           'rotation relative to the nominal kinematics (an effective a + b of k / this)',
           frozenset((DRIVER,)), scale_factor, SCALE_RANGE),
     # Simulated base: the paper's dynamic model (eq. 12-17) and the ESCs.
-    Param('mass', 10.0, 'm: mass of the robot [kg]', frozenset((SIM,)), bounds=(0.01, 1.0e4)),
+    Param('mass', 10.0, 'm: mass of the robot [kg]', SIM_FOLLOW, bounds=(0.01, 1.0e4)),
     Param('inertia_z', 0.35, 'Iz: moment of inertia of the body about z [kg m^2]',
-          frozenset((SIM,)), bounds=(1.0e-6, 1.0e5)),
+          SIM_FOLLOW, bounds=(1.0e-6, 1.0e5)),
     Param('wheel_inertia', 0.001, 'Iw: inertia of one wheel about its axle [kg m^2]',
           frozenset((SIM,)), bounds=(1.0e-9, 100.0)),
     Param('viscous_friction', 0.01, 'D_M = d I: viscous friction at each wheel [N m s/rad]',
@@ -308,10 +336,14 @@ SCHEMA = (
           '(rigid_body, roller_contact)', frozenset((SIM,)), bounds=(0.0, 1.0)),
     Param('center_of_mass', [0.0, 0.0, 0.1],
           'centre of mass [x, y in base_link, z height above the floor] [m] (rigid_body, '
-          'roller_contact)', frozenset((SIM,)), center_of_mass_point),
+          "roller_contact; the follower's load transfer)", SIM_FOLLOW, center_of_mass_point),
     Param('actual_wheel_radius_scale', [1.0, 1.0, 1.0, 1.0],
           'true radius of each wheel over wheel_radius, wheel order; seen by the sim only',
           frozenset((SIM,)), four_radius_scales),
+    Param('actual_roller_angle', [45.0],
+          "the rollers' effective angle at the floor, degrees from the wheel's axle, one for "
+          'all wheels or four (wheel order); seen by the sim only (rigid_body, roller_contact)',
+          frozenset((SIM,)), roller_angles),
     Param('initial_pose', [0.0, 0.0, 0.0],
           'where the base starts on the floor: [x, y, yaw] [m, m, rad] in the ground_truth '
           'frame (read at start-up)', frozenset((SIM,)), pose_2d),
@@ -320,6 +352,38 @@ SCHEMA = (
           'names of the bases of a fleet, each under its own namespace (robot1/wheel_states); '
           "empty: one base, as the node's own (read at start-up)", frozenset((SIM,)),
           robot_names),
+    # Follower (mecanum_follow: follow.py, traction.py).
+    Param('pose_topic', 'odom',
+          'pose source: nav_msgs/Odometry or geometry_msgs/PoseStamped (the type read from '
+          'the graph; read at start-up)', frozenset((FOLLOW,)), non_empty),
+    Param('traction_coefficient', 0.8,
+          'mu the floor gives, as the follower believes: the traction bound of its timing',
+          frozenset((FOLLOW,)), bounds=(0.01, 10.0)),
+    Param('traction_margin', 0.8,
+          'share of the traction polygon the timing uses (speed loop overshoot, rolling '
+          'resistance)', frozenset((FOLLOW,)), bounds=(0.01, 1.0)),
+    Param('goal_tolerance', [0.01, 0.02],
+          'at the end the last pose is held until within this [position m, yaw rad]',
+          frozenset((FOLLOW,)), goal_tolerance_pair),
+    Param('pose_timeout', 0.5,
+          'no pose for this long [s]: zero command, the path is dropped',
+          frozenset((FOLLOW,)), bounds=(0.001, 3600.0)),
+    Param('position_gain', 4.0,
+          'feedback on the position error [1/s] (v = v_ref + gain * error)',
+          frozenset((FOLLOW,)), bounds=(0.0, 100.0)),
+    Param('yaw_gain', 4.0, 'feedback on the yaw error [1/s]', frozenset((FOLLOW,)),
+          bounds=(0.0, 100.0)),
+    Param('reference_smoothing', 0.4,
+          'the reference is the schedule averaged over this window [s], centred: its steps '
+          'of acceleration become ramps the speed loops follow; 0 is off',
+          frozenset((FOLLOW,)), bounds=(0.0, 10.0)),
+    Param('command_latency', 0.01,
+          'how long a command takes to move the wheels [s]: the pose is predicted with its '
+          'twist to then, and compared with the reference of then', frozenset((FOLLOW,)),
+          bounds=(0.0, 1.0)),
+    Param('path_resolution', 0.01,
+          'longest interval of the timing [m of (x, y, (a + b) yaw)]; a turn at a pose is '
+          'taken within it', frozenset((FOLLOW,)), bounds=(0.0005, 1.0)),
 )
 
 BY_NAME = {p.name: p for p in SCHEMA}
@@ -328,6 +392,101 @@ BY_NAME = {p.name: p for p in SCHEMA}
 def for_node(role):
     """List the parameters a node of this role declares, in schema order."""
     return [p for p in SCHEMA if role in p.nodes]
+
+
+def esc_loop_unstable(p):
+    """
+    Why the ESC speed loop cannot be stepped stably at this physics_rate, or None.
+
+    The loop is stepped explicitly (the torque held over a step), so it has a stability
+    bound in the step h = 1/physics_rate. Its fastest plant is a wheel alone: the paper's
+    null mode, a sliding wheel in roller_contact, inertia Iw. The loop on it,
+    w+ = a w + beta u, u = P (sp - w) + z, z+ = z + ki h (sp - w), P = kp + ki h, has the
+    characteristic polynomial x^2 - (1 + a - beta P) x + a - beta P + beta ki h, whose roots
+    lie inside the unit circle (Jury) iff beta (kp + ki h / 2) < 1 + a. The paper's model is
+    stepped exactly: a = exp(-d h / Iw), beta = (1 - a) / d; the body models with viscous
+    friction implicit: a = Iw / (Iw + h d), beta = h / (Iw + h d).
+    """
+    h, iw, d = 1.0 / p['physics_rate'], p['wheel_inertia'], p['viscous_friction']
+    if p['dynamics_model'] == 'paper':
+        a = math.exp(-d * h / iw)
+        beta = -math.expm1(-d * h / iw) / d
+    else:
+        a, beta = iw / (iw + h * d), h / (iw + h * d)
+    if beta * (p['esc_kp'] + 0.5 * p['esc_ki'] * h) < 1.0 + a:
+        return None
+    return ('the ESC loop is unstable at this step on a free wheel: needs beta (esc_kp + '
+            'esc_ki h/2) < 1 + a (docs/simulation.md), a higher physics_rate or lower gains')
+
+
+def paper_has_45_degree_rollers(p):
+    """Why actual_roller_angle does not fit dynamics_model, or None."""
+    if p['dynamics_model'] == 'paper' and any(a != 45.0 for a in p['actual_roller_angle']):
+        return ('the paper model is its 45 degree rollers exactly: an actual_roller_angle '
+                'other than 45 needs rigid_body or roller_contact')
+    return None
+
+
+def body_ill_conditioned(p):
+    """
+    Why the model cannot step these parameters accurately, or None.
+
+    Every model: the paper's inertia matrix M (eq. 15-16, whose smallest eigenvalue is Iw,
+    the null mode); the body models also their inertia on the rolling constraint and their
+    contacts' Delassus matrix (contact.reduced_inertia_condition). Each Jacobi-scaled
+    condition number at most contact.MAX_CONDITION.
+    """
+    from .contact import MAX_CONDITION, reduced_inertia_condition
+    from .dynamics import mass_matrix
+    M = mass_matrix(*(p[n] for n in BODY_INERTIA[:6]))
+    d = [M[i][i] ** -0.5 for i in range(4)]
+    eig = np.linalg.eigvalsh([[M[i][j] * d[i] * d[j] for j in range(4)] for i in range(4)])
+    cond = float(eig[-1] / eig[0]) if eig[0] > 0 else math.inf
+    if p['dynamics_model'] != 'paper':
+        cond = max(cond, reduced_inertia_condition(*(p[n] for n in BODY_INERTIA)))
+    if cond <= MAX_CONDITION:
+        return None
+    return ('the base is too ill-conditioned to step in double precision (condition %.3g of '
+            'its inertia, at most %g): too little inertia of the wheels, or about the centre '
+            'of mass, for the rest, or the centre far from the wheels' % (cond, MAX_CONDITION))
+
+
+# (mass_matrix's arguments first)
+BODY_INERTIA = ('mass', 'inertia_z', 'wheel_inertia', 'wheel_radius', 'half_track_width',
+                'half_wheelbase', 'center_of_mass', 'actual_wheel_radius_scale',
+                'actual_roller_angle')
+
+# Checks across parameters: (the names, the check of {name: value}); every name in a role.
+COMBINATIONS = (
+    (('esc_kp', 'esc_ki', 'wheel_inertia', 'viscous_friction', 'physics_rate',
+      'dynamics_model'), esc_loop_unstable),
+    (('actual_roller_angle', 'dynamics_model'), paper_has_45_degree_rollers),
+    (BODY_INERTIA + ('dynamics_model',), body_ill_conditioned),
+)
+
+
+def combinations(role, touching=None):
+    """List the role's cross-parameter checks (names, check), those naming one of touching."""
+    return [(names, check) for names, check in COMBINATIONS
+            if all(role in BY_NAME[n].nodes for n in names)
+            and (touching is None or not touching.isdisjoint(names))]
+
+
+def combination_refusals(values, role, touching=None):
+    """
+    Return the refusals of the cross-parameter checks of a role's {name: value}.
+
+    All of them (or those naming one of touching: values needs only their names), as
+    (names, text); the text in one wording with `refusal`: the names, their
+    values, the reason.
+    """
+    out = []
+    for names, check in combinations(role, touching):
+        reason = check(values)
+        if reason is not None:
+            out.append((names, refusal(', '.join(names), tuple(values[n] for n in names),
+                                       reason)))
+    return out
 
 
 def validate(values):
