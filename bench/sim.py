@@ -365,16 +365,18 @@ def main():
         reported = node_rtf_reported(test, args.seconds)
         # Rounds, interleaved: the ceiling, then each model in today's node and the new one;
         # the best of each (the machine is shared). Then the jitter at real time, both nodes.
-        for _ in range(NODE_ROUNDS):
+        for k in range(NODE_ROUNDS):
             runs = [('ceiling', {}, None)] + [
                 (who + ': ' + label, params, process) for label, params in NODE_MODELS
-                for who, process in (('new', NodeProcess), ('baseline', Baseline))]
+                for who, process in (('new', NodeProcess), ('baseline', Baseline))[
+                    ::1 if k % 2 == 0 else -1]]
             for key, params, process in runs:
                 label = '_'.join(''.join(c if c.isalnum() else ' ' for c in key).split())
                 rtf = node_rtf(test, args.seconds, params, label, process)
                 node_best[key] = max(node_best.get(key, 0.0), rtf)
                 print('  %s: real-time factor %.1f' % (key, rtf), flush=True)
-            for who, process in (('baseline', Baseline), ('new', NodeProcess)):
+            pair = (('baseline', Baseline), ('new', NodeProcess))
+            for who, process in pair[::1 if k % 2 == 0 else -1]:  # each first in turn
                 jitter[who].append(feedback_jitter(test, JITTER_SECONDS, process))
                 print('  jitter %s: p50 %.2f ms, p99 %.2f ms, max %.2f ms'
                       % ((who,) + jitter[who][-1]), flush=True)
@@ -449,7 +451,7 @@ def main():
         '',
         'At real time (real_time_factor 1, publish_clock): the interval between wheel_states '
         'as received by the bench over %g s (10 ms nominal), the better of %d rounds, the old '
-        'node and the new one interleaved:' % (JITTER_SECONDS, NODE_ROUNDS),
+        'node and the new one interleaved (each first in turn):' % (JITTER_SECONDS, NODE_ROUNDS),
         '',
         '| node | p50 [ms] | p99 [ms] | max [ms] |',
         '|---|---|---|---|',
