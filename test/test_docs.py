@@ -260,13 +260,13 @@ def running(rclpy_context):
     try:
         statuses = {}
 
-        def seen():
+        def seen(suffix=''):
             for msg in diag.messages:
                 for st in msg.status:
                     statuses.setdefault(st.name, {kv.key for kv in st.values})
-            return all('%s/%s' % (w, n) in statuses and '%s/%s: topics' % (w, n) in statuses
-                       for _, n, w, _ in runs)
+            return all('%s/%s%s' % (w, n, suffix) in statuses for _, n, w, _ in runs)
         assert wait_until(seen, 30.0), (sorted(statuses), [p.output() for *_, p in runs])
+        wait_until(lambda: seen(': topics'), 5.0)  # a node without graph checks has none
         time.sleep(2.0)  # the graph's endpoints of the new processes, all discovered
         out = {}
         for word, name, where, proc in runs:
@@ -277,7 +277,7 @@ def running(rclpy_context):
                 for topic, types in found.items():
                     got[kind][topic] = sorted(set(got[kind].get(topic, [])) | set(types))
             got['keys']['node'] |= statuses['%s/%s' % (where, name)]
-            got['keys']['topics'] |= statuses['%s/%s: topics' % (where, name)]
+            got['keys']['topics'] |= statuses.get('%s/%s: topics' % (where, name), set())
         yield out
     finally:
         for *_, proc in runs:

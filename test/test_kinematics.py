@@ -145,7 +145,8 @@ def test_slip_is_the_null_component(g, v, c):
     assert np.linalg.norm(NULL_DIRECTION) == pytest.approx(1.0, abs=EPS)
     w = kin.inverse(*v) + c * NULL_DIRECTION
     scale = np.max(np.abs(w))
-    assert abs(kin.slip(w) - c) <= 16 * EPS * scale
+    # (relative to the scale, and a few units of the last place where c is subnormal)
+    assert abs(kin.slip(w) - c) <= 16 * EPS * scale + 16 * np.finfo(float).smallest_subnormal
     # the null direction moves the body not at all
     k = g[1] + g[2]
     assert close(kin.forward(w), v, scale * g[0] * (1.0 + 1.0 / k))
