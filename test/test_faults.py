@@ -339,6 +339,44 @@ def test_a_stamp_from_the_future_is_dropped(driver, node, diag):
     assert status['time_resets'] == 0 and status['feedback_clock_offset'] == 0.0, status
 
 
+def test_a_feed_whose_clock_is_ahead_is_followed_and_reported(driver, node, diag):
+    """The feed stamped an hour ahead of the driver's clock: followed, WARN with the offset."""
+    d = driver()
+    twist = (0.2, 0.0, 0.0)
+    w = np.array(KIN.wheel_speeds(*twist))
+    offset = 3600 * NS_PER_S
+    t0 = node.node.get_clock().now().nanoseconds + offset
+    d.feedback(t0, np.zeros(4), w)  # the first: dropped, a stamp from the future
+    stamps = play(d, twist, 10, t0_ns=t0 + 10_000_000)  # the second on: followed
+    m = d.odom_at(stamps[-1])
+    assert m is not None, d.proc.output()
+    assert_pose(m, closed_form(*twist, 0.1), 10, 1.0)
+    status = diagnostics(diag, d.name, lambda v: v['feedback_clock_offset'] > 0.0)
+    assert status is not None and status['_level'] == DiagnosticStatus.WARN, status
+    assert abs(status['feedback_clock_offset'] - 3600.0) < 1.0, status  # ours ran on meanwhile
+    assert 'ahead of ours' in status['_message'] and status['bad_input.stamp_in_future'] == 1
+    assert "the feed's clock is 3600." in d.proc.output()
+
+
+def test_a_forward_clock_jump_is_logged_as_one(driver, diag):
+    """The stamps jump 3 h on, the wheels 10 ms: a clock jump in the log, no encoder reset."""
+    d = driver()
+    twist = (0.3, 0.0, 0.2)
+    w = np.array(KIN.wheel_speeds(*twist))
+    stamps = play(d, twist, 20)
+    jump = 3 * 3600 * NS_PER_S
+    q0 = w * ((stamps[-1] + 10_000_000 - T0_NS) / NS_PER_S)  # where the wheels really are
+    after = play(d, twist, 10, t0_ns=stamps[-1] + 10_000_000 + jump, q0=q0)
+    m = d.odom_at(after[-1])
+    assert m is not None, d.proc.output()
+    assert_pose(m, closed_form(*twist, 0.31), 31, 1.0)
+    status = diagnostics(diag, d.name, lambda v: v['clock_jumps'] >= 1)
+    assert status is not None and status['clock_jumps'] == 1, status
+    assert status['encoder_resets'] == 0 and status['feedback_gap'] == 0, status
+    assert 'the clock jumped forward' in d.proc.output()
+    assert 'encoder restarted' not in d.proc.output()
+
+
 # The sim killed and respawned under a moving base ----------------------------------------
 
 def test_sim_respawned_under_a_moving_base(node, namespace, launch, diag):
