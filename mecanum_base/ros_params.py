@@ -15,7 +15,7 @@ from rclpy.parameter import Parameter
 
 from .params import BY_NAME, combination_refusals, combinations, for_node, refusal
 
-_READ_ONLY = ('use_stamped_cmd_vel', 'publish_clock', 'robots', 'initial_pose')
+_READ_ONLY = ('use_stamped_cmd_vel', 'publish_clock', 'robots', 'initial_pose', 'pose_topic')
 
 
 def _descriptor(spec):
