@@ -68,13 +68,17 @@ def test_zero_command_on_node_destruction(test_node, namespace):
     assert wait_until(lambda: not any(wheels.last.data), 2.0), list(wheels.last.data)
 
 
-@pytest.mark.parametrize('first', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
-def test_any_number_of_signals_while_stopping(driver, first):
+@pytest.mark.parametrize('second, delay', [
+    (signal.SIGINT, 0.05), (signal.SIGTERM, 0.1), (signal.SIGINT, 0.2), (signal.SIGTERM, 0.3)],
+    ids=['SIGINT-0.05s', 'SIGTERM-0.1s', 'SIGINT-0.2s', 'SIGTERM-0.3s'])
+def test_any_number_of_signals_while_stopping(driver, second, delay):
     """
-    Exit 0 under more signals while stopping, and send the zero once, last.
+    Exit 0 under another signal while stopping, and send the zero once, last.
 
-    Ctrl-C, then more SIGINT and SIGTERM from 0.05 to 0.3 s after it (an impatient user, a
-    launch escalating): never the signal's exit code.
+    Ctrl-C, then a SIGINT or SIGTERM 0.05 to 0.3 s after it (an impatient user, a launch
+    escalating): it lands in the clean-up, rclpy's shut-down or the interpreter's exit
+    (where a default handler would end the process by the signal, code -2), then a burst
+    of both: never the signal's exit code.
     """
     d = driver(cmd_vel_timeout=0.0)  # the command holds until the end
     w = KIN.wheel_speeds(0.3, 0.1, 0.5)
@@ -83,12 +87,11 @@ def test_any_number_of_signals_while_stopping(driver, first):
     assert m is not None
     proc = d.proc.proc
     start = time.monotonic()
-    proc.send_signal(first)
-    for k, delay in enumerate((0.05, 0.1, 0.15, 0.2, 0.25, 0.3)):
-        time.sleep(max(0.0, start + delay - time.monotonic()))  # the schedule of the signals
-        if proc.poll() is not None:
-            break
-        proc.send_signal(signal.SIGTERM if k % 2 else signal.SIGINT)
+    proc.send_signal(signal.SIGINT)
+    time.sleep(max(0.0, start + delay - time.monotonic()))  # the signal's schedule
+    for sig in (second, signal.SIGINT, signal.SIGTERM):
+        if proc.poll() is None:
+            proc.send_signal(sig)
     assert proc.wait(15.0) == 0, d.proc.output()
     assert wait_until(lambda: not any(d.wheels.last.data), 2.0), list(d.wheels.last.data)
     with d.wheels.cond:
