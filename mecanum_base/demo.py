@@ -38,6 +38,7 @@ from .kinematics import MecanumKinematics
 from .odometry import wrap_angle, yaw_of_quaternion
 from .params import BY_NAME, DYNAMICS_MODELS
 from .ros_runtime import spin
+from .stamps import stamp_ns
 
 # (name, duration s, ROS-frame twist vx, vy, wz). Paper frame in brackets.
 PATH = (
@@ -123,7 +124,7 @@ class Demo(Node):
     def _on_odom(self, msg):
         # Compare with the true pose of the same instant: the sim stamps ground_truth and
         # the wheel_states the odometry comes from alike.
-        stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        stamp = stamp_ns(msg.header.stamp)
         truth = self._truth_at.get(stamp)
         if truth is not None:
             self.odom, self.truth = _pose(msg), truth
@@ -143,7 +144,7 @@ class Demo(Node):
                                         pose[1] - self._last_truth[1])
         self._last_truth = pose
         self.true_path.append(pose[:2])
-        self._truth_at[(msg.header.stamp.sec, msg.header.stamp.nanosec)] = pose
+        self._truth_at[stamp_ns(msg.header.stamp)] = pose
         while len(self._truth_at) > 500:
             del self._truth_at[next(iter(self._truth_at))]
 

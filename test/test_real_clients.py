@@ -176,6 +176,11 @@ def test_a_recording_is_in_log_time_order_with_rosbag2_metadata(tmp_path):
     starts = min(t for topic, t, _ in messages if topic.startswith('/mecanum_demo_rec/b/'))
     assert ends < second <= starts  # run b after run a, each on its own clock from there
     assert bag.topics(str(path))  # and the package's reader reads it
+    rosbags = pytest.importorskip('rosbags.highlevel')  # and an independent one
+    from pathlib import Path
+    with rosbags.AnyReader([Path(path)]) as reader:
+        read = [(c.topic, t) for c, t, _ in reader.messages()]
+    assert len(read) == len(messages) and [t for _, t in read] == times
 
 
 # Two short runs of the demo's recorder (a second of driving each), as mecanum_demo runs them.
