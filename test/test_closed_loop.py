@@ -55,10 +55,12 @@ def _run(launch, test_node, ns, sim_params=None, driver_params=None):
     Each segment lasts its time on the sim's clock (the ground_truth stamps), so a sim that
     runs faster or slower than the wall makes the run shorter or longer.
     """
-    sim = launch('mecanum_sim', namespace=ns, params=sim_params or {})
-    driver = launch('mecanum_driver', namespace=ns, params=driver_params or {})
+    # Subscribed before the nodes start: a sim that owns the time at 10x is 10 s into it
+    # when a subscription made after its start has been discovered, a second later.
     odom = test_node.collect(Odometry, ns + '/odom', depth=5000)
     truth = test_node.collect(Odometry, ns + '/ground_truth', depth=5000)
+    sim = launch('mecanum_sim', namespace=ns, params=sim_params or {})
+    driver = launch('mecanum_driver', namespace=ns, params=driver_params or {})
     pub = test_node.publisher(Twist, ns + '/cmd_vel')
     assert test_node.wait_for_subscribers(pub)
     assert odom.wait_count(3, timeout=15.0), 'the driver publishes no odometry'
