@@ -442,24 +442,28 @@ class Follower:
     IDLE, FOLLOWING, HOLDING, DONE, STOPPED = 'idle', 'following', 'holding', 'done', 'stopped'
 
     def __init__(self, position_gain, yaw_gain, goal_tolerance, pose_timeout, smoothing=0.0,
-                 latency=0.0):
+                 latency=0.0, traction=None):
         self.configure(position_gain, yaw_gain, goal_tolerance, pose_timeout, smoothing,
-                       latency)
+                       latency, traction)
+        self.last_twist, self.last_ns = (0.0, 0.0, 0.0), None
         self.schedule = None
         self.start_ns = None
         self.finished_after = None  # seconds from the start to done, once done
         self.state, self.reason = self.IDLE, 'no path yet'
 
     def configure(self, position_gain, yaw_gain, goal_tolerance, pose_timeout, smoothing=0.0,
-                  latency=0.0):
+                  latency=0.0, traction=None):
         """
         Set the gains, the goal tolerance (position m, yaw rad), the pose timeout [s].
 
         smoothing [s]: the reference is the mean of the schedule over this window, centred
         (`reference`). latency [s]: how long a command takes to reach the wheels; the pose
         is predicted to then with its twist (from when it was measured), and compared with
-        the reference of then.
+        the reference of then. traction (a traction.Traction, or None): the command's change
+        from one command to the next stays inside its polytope unscaled by the margin (the
+        feedback never asks the floor for more than it gives: a slip does not run away).
         """
+        self.traction = traction
         self.smoothing, self.latency = float(smoothing), float(latency)
         self.smooth_pose = True
         self.position_gain, self.yaw_gain = float(position_gain), float(yaw_gain)
@@ -470,6 +474,8 @@ class Follower:
         """Follow this schedule from now (replacing any other)."""
         self.schedule, self.start_ns = schedule, int(now_ns)
         self.finished_after = None
+        if self.state not in (self.FOLLOWING, self.HOLDING):  # from rest
+            self.last_twist, self.last_ns = (0.0, 0.0, 0.0), None
         self.state, self.reason = self.FOLLOWING, ''
 
     def stop(self, reason):
@@ -555,4 +561,19 @@ class Follower:
         twist = (c * wx + s * wy, -s * wx + c * wy, ref.wz + self.yaw_gain * eyaw)
         if not all(map(math.isfinite, twist)):
             twist = zero
+        twist = self._within_traction(twist, now_ns)
         return Command(twist, self.state, '', ref, cross, along, progress)
+
+    def _within_traction(self, twist, now_ns):
+        """Scale the change from the last command into the unmargined traction polytope."""
+        last, last_ns = self.last_twist, self.last_ns
+        self.last_twist, self.last_ns = twist, now_ns
+        if self.traction is None or last_ns is None or now_ns <= last_ns:
+            return twist
+        dt = (now_ns - last_ns) * 1e-9
+        dv = [(a - b) / dt for a, b in zip(twist, last)]
+        s = self.traction.scale(dv) / self.traction.margin
+        if s < 1.0:
+            twist = tuple(b + (a - b) * s for a, b in zip(twist, last))
+            self.last_twist = twist
+        return twist

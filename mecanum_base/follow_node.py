@@ -84,7 +84,7 @@ class MecanumFollow(Node):
                              tuple(p[a + '.max_velocity'] for a in _AXES),
                              tuple(p[a + '.max_acceleration'] for a in _AXES), traction)
         gains = (p['position_gain'], p['yaw_gain'], list(p['goal_tolerance']), p['pose_timeout'],
-                 p['reference_smoothing'], p['command_latency'])
+                 p['reference_smoothing'], p['command_latency'], traction)
         if self.follower is None:
             self.follower = Follower(*gains)
         else:  # the path being followed carries on; new paths are timed with the new bounds

@@ -289,3 +289,20 @@ def test_the_pose_is_predicted_over_its_age_and_the_latency():
     # a stamp from another clock (older than 0.1 s) is not trusted: only the latency
     cmd = f.update(Pose(0.0, 0.0, 0.0, now, 1.0, 0.0, 0.0, now - 10_000_000_000), now)
     assert cmd.twist[0] == pytest.approx(ref.vx + (ref.x - 0.05), rel=1e-9)
+
+
+def test_the_command_changes_no_faster_than_the_floor_allows():
+    # a base found 0.5 m off the path: the feedback asks for a jump, the command ramps at
+    # most at the unmargined traction bound
+    traction = _traction()
+    s = plan([[0, 0, 0], [1.0, 0, 0]], _bounds(), 0.01)
+    f = Follower(4.0, 4.0, (0.005, 0.01), 0.5, traction=traction)
+    f.start(s, 0)
+    dt_ns = 10_000_000
+    last = (0.0, 0.0, 0.0)
+    for k in range(1, 30):
+        cmd = f.update(Pose(0.0, -0.5, 0.0, k * dt_ns), k * dt_ns)
+        q = [(a - b) / 0.01 for a, b in zip(cmd.twist, last)]
+        assert traction.scale(q) / traction.margin >= 1.0 - 1e-9
+        last = cmd.twist
+    assert last[1] > 0.5  # and it does go there
