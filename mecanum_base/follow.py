@@ -475,7 +475,7 @@ class Follower:
         self.schedule, self.start_ns = schedule, int(now_ns)
         self.finished_after = None
         if self.state not in (self.FOLLOWING, self.HOLDING):  # from rest
-            self.last_twist, self.last_ns = (0.0, 0.0, 0.0), None
+            self.last_twist, self.last_ns = (0.0, 0.0, 0.0), int(now_ns)
         self.state, self.reason = self.FOLLOWING, ''
 
     def stop(self, reason):
@@ -568,8 +568,11 @@ class Follower:
         """Scale the change from the last command into the unmargined traction polytope."""
         last, last_ns = self.last_twist, self.last_ns
         self.last_twist, self.last_ns = twist, now_ns
-        if self.traction is None or last_ns is None or now_ns <= last_ns:
+        if self.traction is None or last_ns is None:
             return twist
+        if now_ns <= last_ns:  # no time has passed: no change
+            self.last_twist, self.last_ns = last, last_ns
+            return last
         dt = (now_ns - last_ns) * 1e-9
         dv = [(a - b) / dt for a, b in zip(twist, last)]
         s = self.traction.scale(dv) / self.traction.margin

@@ -299,10 +299,12 @@ def test_the_command_changes_no_faster_than_the_floor_allows():
     f = Follower(4.0, 4.0, (0.005, 0.01), 0.5, traction=traction)
     f.start(s, 0)
     dt_ns = 10_000_000
-    last = (0.0, 0.0, 0.0)
+    last, used = (0.0, 0.0, 0.0), []
     for k in range(1, 30):
         cmd = f.update(Pose(0.0, -0.5, 0.0, k * dt_ns), k * dt_ns)
         q = [(a - b) / 0.01 for a, b in zip(cmd.twist, last)]
         assert traction.scale(q) / traction.margin >= 1.0 - 1e-9
         last = cmd.twist
-    assert last[1] > 0.5  # and it does go there
+        used.append(traction.margin / traction.scale(q))
+    # and it does go there, at that bound
+    assert max(used) == pytest.approx(1.0, rel=1e-9) and last[1] > 0.3
