@@ -52,11 +52,13 @@ WHEEL_SPEED, VELOCITY, ACCELERATION, TRACTION, TIMING = (
 BOUNDS = (WHEEL_SPEED, VELOCITY, ACCELERATION, TRACTION, TIMING)
 
 # A pose of base_link: stamp_ns when it came (the caller's clock, for pose_timeout); with its
-# twist (base_link) and the time it was measured (its header stamp), it is predicted to now.
+# twist (base_link; None if the source has none) and the time it was measured (its header
+# stamp), it is predicted to now.
 Pose = namedtuple('Pose', 'x y yaw stamp_ns vx vy wz measured_ns',
-                  defaults=(0.0, 0.0, 0.0, None))
+                  defaults=(None, None, None, None))
 _MAX_PREDICTION = 0.1  # s: a pose older than this by its stamp is taken as it is (clocks off)
 _STOP_TIME = 0.1  # s: about how long the wheels' speed loops take to stop the base
+_SLIP_HORIZON = 0.2  # s: the command is never further from the body's twist than this allows
 Reference = namedtuple('Reference', 'x y yaw vx vy wz s')  # pose, world-frame twist, s
 Command = namedtuple('Command', 'twist state reason reference cross_track along_track '
                                 'progress')
@@ -517,6 +519,8 @@ class Follower:
         if not 0.0 <= age <= _MAX_PREDICTION:
             age = 0.0
         dt = age + self.latency
+        if pose.vx is None:  # no twist: taken as it is
+            return pose
         c, s = math.cos(pose.yaw), math.sin(pose.yaw)
         return pose._replace(x=pose.x + (c * pose.vx - s * pose.vy) * dt,
                              y=pose.y + (s * pose.vx + c * pose.vy) * dt,
@@ -548,8 +552,8 @@ class Follower:
         if t >= sched.duration + 0.5 * self.smoothing:  # the reference has come to rest
             pos_tol, yaw_tol = self.goal_tolerance
             # within tolerance, and slow enough to stop within it once the command is zero
-            slow = math.hypot(pose.vx, pose.vy) * _STOP_TIME <= pos_tol and \
-                abs(pose.wz) * _STOP_TIME <= yaw_tol
+            slow = pose.vx is None or (math.hypot(pose.vx, pose.vy) * _STOP_TIME <= pos_tol
+                                       and abs(pose.wz) * _STOP_TIME <= yaw_tol)
             if math.hypot(ex, ey) <= pos_tol and abs(eyaw) <= yaw_tol and slow:
                 self.state, self.reason = self.DONE, ''
                 self.finished_after = self.elapsed(now_ns)
@@ -561,11 +565,21 @@ class Follower:
         twist = (c * wx + s * wy, -s * wx + c * wy, ref.wz + self.yaw_gain * eyaw)
         if not all(map(math.isfinite, twist)):
             twist = zero
-        twist = self._within_traction(twist, now_ns)
+        twist = self._within_traction(twist, pose, now_ns)
         return Command(twist, self.state, '', ref, cross, along, progress)
 
-    def _within_traction(self, twist, now_ns):
-        """Scale the change from the last command into the unmargined traction polytope."""
+    def _within_traction(self, twist, pose, now_ns):
+        """
+        Keep the command within what the floor can follow: its change from the last command
+        inside the unmargined traction polytope, and, where the pose has its twist, its
+        distance from that twist within what the floor closes in _SLIP_HORIZON (a slip ends:
+        the wheels are not left spinning ahead of a body that cannot follow them).
+        """
+        if self.traction is not None and pose.vx is not None:
+            dv = [(a - b) / _SLIP_HORIZON for a, b in zip(twist, (pose.vx, pose.vy, pose.wz))]
+            s = self.traction.scale(dv) / self.traction.margin
+            if s < 1.0:
+                twist = tuple(b + (a - b) * s for a, b in zip(twist, (pose.vx, pose.vy, pose.wz)))
         last, last_ns = self.last_twist, self.last_ns
         self.last_twist, self.last_ns = twist, now_ns
         if self.traction is None or last_ns is None:

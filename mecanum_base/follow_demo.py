@@ -166,7 +166,10 @@ class FollowRun(Node):
 
 def node_parameters(mode, feedback, mu, speed):
     """Return the (sim, driver, follower) parameters of one run."""
-    stretch = max(1.0, speed)  # timeouts count simulated seconds: a wall hiccup is longer
+    # The safety timeouts count simulated seconds: a wall hiccup is speed times longer in
+    # them, and on a loaded machine a process can stall past the default 0.5 s, which would
+    # stop the wheels at once (on a slippery floor, a slide): four times as long here.
+    stretch = 4.0 * max(1.0, speed)
     sim = {'publish_clock': True, 'real_time_factor': float(speed),
            'dynamics_model': 'roller_contact', 'friction_coefficient': float(mu),
            'command_timeout': BY_NAME['command_timeout'].default * stretch}

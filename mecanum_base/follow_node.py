@@ -121,9 +121,9 @@ class MecanumFollow(Node):
             t = msg.twist.twist
             v = (t.linear.x, t.linear.y, t.angular.z)
             if not all(map(math.isfinite, v)):
-                v = (0.0, 0.0, 0.0)
-        else:
-            v = (0.0, 0.0, 0.0)
+                v = (None, None, None)
+        else:  # a PoseStamped has no twist
+            v = (None, None, None)
         self.pose = Pose(x, y, yaw, self.get_clock().now().nanoseconds, *v, measured)
 
     # Paths -----------------------------------------------------------------------------

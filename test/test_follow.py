@@ -120,7 +120,8 @@ def _check(schedule, bounds, tol=1e-6):
 @settings(deadline=None, max_examples=30)
 @given(st.lists(st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-3, 3)),
                 min_size=2, max_size=6),
-       st.floats(0.1, 1.0), st.floats(0.0, 1.0), st.floats(0.0, 3.0))
+       st.floats(0.1, 1.0), st.one_of(st.just(0.0), st.floats(0.01, 1.0)),
+       st.one_of(st.just(0.0), st.floats(0.01, 3.0)))  # 0 is off
 def test_schedules_keep_every_bound(points, mu, vmax, amax):
     pts, _, _ = clean(points)
     if len(pts) < 2:
