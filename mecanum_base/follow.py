@@ -570,10 +570,12 @@ class Follower:
 
     def _within_traction(self, twist, pose, now_ns):
         """
-        Keep the command within what the floor can follow: its change from the last command
-        inside the unmargined traction polytope, and, where the pose has its twist, its
-        distance from that twist within what the floor closes in _SLIP_HORIZON (a slip ends:
-        the wheels are not left spinning ahead of a body that cannot follow them).
+        Keep the command within what the floor can follow.
+
+        Its change from the last command inside the unmargined traction polytope, and, where
+        the pose has its twist, its distance from that twist within what the floor closes in
+        _SLIP_HORIZON (a slip ends: the wheels are not left spinning ahead of a body that
+        cannot follow them).
         """
         if self.traction is not None and pose.vx is not None:
             dv = [(a - b) / _SLIP_HORIZON for a, b in zip(twist, (pose.vx, pose.vy, pose.wz))]
