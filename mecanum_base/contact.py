@@ -388,11 +388,6 @@ class BodyModel:
         """Return the four wheel speeds [rad/s]."""
         return self.nu[3:]
 
-    @property
-    def sticking(self):
-        """Whether no roller slid along its axis in the last step (nu on sigma = 0)."""
-        return self.mode is not None
-
     def set_state(self, twist, wheel_speeds):
         """Set base_link's twist and the wheel speeds (not projected: they may slip)."""
         vx, vy, wz = (float(v) for v in twist)
