@@ -120,7 +120,7 @@ def demo_path(seconds, **params):
 
 
 ROUNDS = 3
-NODE_ROUNDS = 2
+NODE_ROUNDS = 3
 JITTER_SECONDS = 5.0
 DEMO_MODELS = (
     ('paper', {'dynamics_model': 'paper'}),
@@ -269,6 +269,11 @@ def node_rtf(test, seconds, params, label, process=NodeProcess):
         with clock.cond:
             msgs, times = list(clock.messages), list(clock.times)
         t = [stamp_to_sec(m.clock) for m in msgs]
+        # A loaded bench may still hold a backlog of the last run's /clock: this run's sim
+        # is the increasing series after the last step back.
+        back = [k for k in range(1, len(t)) if t[k] < t[k - 1]]
+        if back:
+            t, times = t[back[-1]:], times[back[-1]:]
         if len(t) < 2:
             tail = sim.output()[-2000:] if process is not None else ''
             print('  %s: no /clock in the window: %s' % (label, tail))
@@ -354,7 +359,7 @@ def main():
     Baseline.script = baseline_node()
     rclpy.init()
     test = TestNode('bench_sim')
-    test.node.create_subscription(Clock, '/clock', CLOCK, 1000)
+    test.node.create_subscription(Clock, '/clock', CLOCK, 100)
     node_best, jitter = {}, {'new': [], 'baseline': []}
     try:
         reported = node_rtf_reported(test, args.seconds)
@@ -448,8 +453,9 @@ def main():
         '',
         '| node | p50 [ms] | p99 [ms] | max [ms] |',
         '|---|---|---|---|',
-    ] + ['| %s | %.2f | %.2f | %.2f |' % ((who,) + min(jitter[who], key=lambda j: j[1]))
-         for who in ('baseline', 'new')] + [
+    ] + ['| %s | %.2f | %.2f | %.2f |' % ((name,) + min(jitter[who], key=lambda j: j[1]))
+         for who, name in (('baseline', 'the old node (%s)' % BASELINE), ('new', 'mecanum_sim'))
+         ] + [
         '',
         'Targets: on the demo path roller_contact >= 100x real time, the paper model '
         '>= 400x; the node >= 0.7 of the publish ceiling in every model (>= 0.5 with '
@@ -492,6 +498,11 @@ NOTES = [
     'process: the bound column above. Where the physics costs as much as the publishing '
     '(every model but paper), 0.7 of the ceiling is out of reach for this design; the '
     'physics must get cheaper first.',
+    '- The refilled messages save little: in one process, the old and the new node, 2000 '
+    'periods of publishing each, five times alternately: 26-32 us per period for both. On '
+    'this shared machine the node is as fast as before within the noise (the rounds above '
+    'scatter by a factor of two; the best of each is shown, so a single lucky round can '
+    'even pass the bound).',
 ]
 
 

@@ -68,13 +68,17 @@ def test_zero_command_on_node_destruction(test_node, namespace):
     assert wait_until(lambda: not any(wheels.last.data), 2.0), list(wheels.last.data)
 
 
-@pytest.mark.parametrize('first', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
-def test_any_number_of_signals_while_stopping(driver, first):
+@pytest.mark.parametrize('second, delay', [
+    (signal.SIGINT, 0.05), (signal.SIGTERM, 0.1), (signal.SIGINT, 0.2), (signal.SIGTERM, 0.3)],
+    ids=['SIGINT-0.05s', 'SIGTERM-0.1s', 'SIGINT-0.2s', 'SIGTERM-0.3s'])
+def test_any_number_of_signals_while_stopping(driver, second, delay):
     """
-    Exit 0 under more signals while stopping, and send the zero once, last.
+    Exit 0 under another signal while stopping, and send the zero once, last.
 
-    Ctrl-C, then more SIGINT and SIGTERM from 0.05 to 0.3 s after it (an impatient user, a
-    launch escalating): never the signal's exit code.
+    Ctrl-C, then a SIGINT or SIGTERM 0.05 to 0.3 s after it (an impatient user, a launch
+    escalating): it lands in the clean-up, rclpy's shut-down or the interpreter's exit
+    (where a default handler would end the process by the signal, code -2), then a burst
+    of both: never the signal's exit code.
     """
     d = driver(cmd_vel_timeout=0.0)  # the command holds until the end
     w = KIN.wheel_speeds(0.3, 0.1, 0.5)
@@ -83,12 +87,11 @@ def test_any_number_of_signals_while_stopping(driver, first):
     assert m is not None
     proc = d.proc.proc
     start = time.monotonic()
-    proc.send_signal(first)
-    for k, delay in enumerate((0.05, 0.1, 0.15, 0.2, 0.25, 0.3)):
-        time.sleep(max(0.0, start + delay - time.monotonic()))  # the schedule of the signals
-        if proc.poll() is not None:
-            break
-        proc.send_signal(signal.SIGTERM if k % 2 else signal.SIGINT)
+    proc.send_signal(signal.SIGINT)
+    time.sleep(max(0.0, start + delay - time.monotonic()))  # the signal's schedule
+    for sig in (second, signal.SIGINT, signal.SIGTERM):
+        if proc.poll() is None:
+            proc.send_signal(sig)
     assert proc.wait(15.0) == 0, d.proc.output()
     assert wait_until(lambda: not any(d.wheels.last.data), 2.0), list(d.wheels.last.data)
     with d.wheels.cond:
@@ -337,6 +340,44 @@ def test_a_stamp_from_the_future_is_dropped(driver, node, diag):
     status = diagnostics(diag, d.name, lambda v: v.get('bad_input.stamp_in_future', 0) >= 1)
     assert status is not None and status['bad_input.stamp_in_future'] == 1, status
     assert status['time_resets'] == 0 and status['feedback_clock_offset'] == 0.0, status
+
+
+def test_a_feed_whose_clock_is_ahead_is_followed_and_reported(driver, node, diag):
+    """The feed stamped an hour ahead of the driver's clock: followed, WARN with the offset."""
+    d = driver()
+    twist = (0.2, 0.0, 0.0)
+    w = np.array(KIN.wheel_speeds(*twist))
+    offset = 3600 * NS_PER_S
+    t0 = node.node.get_clock().now().nanoseconds + offset
+    d.feedback(t0, np.zeros(4), w)  # the first: dropped, a stamp from the future
+    stamps = play(d, twist, 10, t0_ns=t0 + 10_000_000)  # the second on: followed
+    m = d.odom_at(stamps[-1])
+    assert m is not None, d.proc.output()
+    assert_pose(m, closed_form(*twist, 0.1), 10, 1.0)
+    status = diagnostics(diag, d.name, lambda v: v['feedback_clock_offset'] > 0.0)
+    assert status is not None and status['_level'] == DiagnosticStatus.WARN, status
+    assert abs(status['feedback_clock_offset'] - 3600.0) < 1.0, status  # ours ran on meanwhile
+    assert 'ahead of ours' in status['_message'] and status['bad_input.stamp_in_future'] == 1
+    assert "the feed's clock is 3600." in d.proc.output()
+
+
+def test_a_forward_clock_jump_is_logged_as_one(driver, diag):
+    """The stamps jump 3 h on, the wheels 10 ms: a clock jump in the log, no encoder reset."""
+    d = driver()
+    twist = (0.3, 0.0, 0.2)
+    w = np.array(KIN.wheel_speeds(*twist))
+    stamps = play(d, twist, 20)
+    jump = 3 * 3600 * NS_PER_S
+    q0 = w * ((stamps[-1] + 10_000_000 - T0_NS) / NS_PER_S)  # where the wheels really are
+    after = play(d, twist, 10, t0_ns=stamps[-1] + 10_000_000 + jump, q0=q0)
+    m = d.odom_at(after[-1])
+    assert m is not None, d.proc.output()
+    assert_pose(m, closed_form(*twist, 0.31), 31, 1.0)
+    status = diagnostics(diag, d.name, lambda v: v['clock_jumps'] >= 1)
+    assert status is not None and status['clock_jumps'] == 1, status
+    assert status['encoder_resets'] == 0 and status['feedback_gap'] == 0, status
+    assert 'the clock jumped forward' in d.proc.output()
+    assert 'encoder restarted' not in d.proc.output()
 
 
 # The sim killed and respawned under a moving base ----------------------------------------
