@@ -84,7 +84,7 @@ class MecanumFollow(Node):
                              tuple(p[a + '.max_velocity'] for a in _AXES),
                              tuple(p[a + '.max_acceleration'] for a in _AXES), traction)
         gains = (p['position_gain'], p['yaw_gain'], list(p['goal_tolerance']), p['pose_timeout'],
-                 p['reference_smoothing'], p['command_latency'])
+                 p['reference_smoothing'], p['command_latency'], traction)
         if self.follower is None:
             self.follower = Follower(*gains)
         else:  # the path being followed carries on; new paths are timed with the new bounds
@@ -121,9 +121,9 @@ class MecanumFollow(Node):
             t = msg.twist.twist
             v = (t.linear.x, t.linear.y, t.angular.z)
             if not all(map(math.isfinite, v)):
-                v = (0.0, 0.0, 0.0)
-        else:
-            v = (0.0, 0.0, 0.0)
+                v = (None, None, None)
+        else:  # a PoseStamped has no twist
+            v = (None, None, None)
         self.pose = Pose(x, y, yaw, self.get_clock().now().nanoseconds, *v, measured)
 
     # Paths -----------------------------------------------------------------------------

@@ -120,7 +120,8 @@ def _check(schedule, bounds, tol=1e-6):
 @settings(deadline=None, max_examples=30)
 @given(st.lists(st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-3, 3)),
                 min_size=2, max_size=6),
-       st.floats(0.1, 1.0), st.floats(0.0, 1.0), st.floats(0.0, 3.0))
+       st.floats(0.1, 1.0), st.one_of(st.just(0.0), st.floats(0.01, 1.0)),
+       st.one_of(st.just(0.0), st.floats(0.01, 3.0)))  # 0 is off
 def test_schedules_keep_every_bound(points, mu, vmax, amax):
     pts, _, _ = clean(points)
     if len(pts) < 2:
@@ -289,3 +290,22 @@ def test_the_pose_is_predicted_over_its_age_and_the_latency():
     # a stamp from another clock (older than 0.1 s) is not trusted: only the latency
     cmd = f.update(Pose(0.0, 0.0, 0.0, now, 1.0, 0.0, 0.0, now - 10_000_000_000), now)
     assert cmd.twist[0] == pytest.approx(ref.vx + (ref.x - 0.05), rel=1e-9)
+
+
+def test_the_command_changes_no_faster_than_the_floor_allows():
+    # a base found 0.5 m off the path: the feedback asks for a jump, the command ramps at
+    # most at the unmargined traction bound
+    traction = _traction()
+    s = plan([[0, 0, 0], [1.0, 0, 0]], _bounds(), 0.01)
+    f = Follower(4.0, 4.0, (0.005, 0.01), 0.5, traction=traction)
+    f.start(s, 0)
+    dt_ns = 10_000_000
+    last, used = (0.0, 0.0, 0.0), []
+    for k in range(1, 30):
+        cmd = f.update(Pose(0.0, -0.5, 0.0, k * dt_ns), k * dt_ns)
+        q = [(a - b) / 0.01 for a, b in zip(cmd.twist, last)]
+        assert traction.scale(q) / traction.margin >= 1.0 - 1e-9
+        last = cmd.twist
+        used.append(traction.margin / traction.scale(q))
+    # and it does go there, at that bound
+    assert max(used) == pytest.approx(1.0, rel=1e-9) and last[1] > 0.3
