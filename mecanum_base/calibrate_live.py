@@ -133,9 +133,10 @@ class Calibrator(Node):
                 future = client.call_async(GetParameters.Request(names=GEOMETRY))
                 ask[1:] = [future, now]
             if future is not None and future.done() and future.result() is not None:
-                values = {n: parameter_value_to_python(v)
-                          for n, v in zip(GEOMETRY, future.result().values)}
-                if all(v is not None for v in values.values()):
+                # a node without one of them answers with no values at all, or NOT_SET ones
+                got = future.result().values
+                values = {n: parameter_value_to_python(v) for n, v in zip(GEOMETRY, got)}
+                if len(got) == len(GEOMETRY) and all(v is not None for v in values.values()):
                     answers[name] = values
         if len(answers) > 1:
             return self._fail('several drivers take %s: %s (name one with --driver)' % (
