@@ -32,7 +32,7 @@ from mecanum_base.kinematics import MecanumKinematics  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
-from report import header  # noqa: E402
+from report import Dispatch, header  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
@@ -42,17 +42,6 @@ SINGLE_SIZES = (1, 5)
 ROUNDS = 2
 WARM_UP = 1.0  # simulated seconds before a node is measured: past the spin-up [s]
 CONTACT = {'dynamics_model': 'roller_contact', 'physics_rate': 1000.0, 'feedback_rate': 100.0}
-
-
-class Dispatch:
-    """The bench's one /diagnostics subscription: each message to the callables in `to`."""
-
-    def __init__(self):
-        self.to = []
-
-    def __call__(self, msg):
-        for f in self.to:
-            f(msg)
 
 
 DIAGNOSTICS = Dispatch()  # subscribed once (destroying a subscription under the spin races)

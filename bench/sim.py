@@ -43,7 +43,7 @@ from mecanum_base.simulated_base import SimulatedBase  # noqa: E402
 from nav_msgs.msg import Odometry as OdometryMsg  # noqa: E402
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
-from report import header  # noqa: E402
+from report import Dispatch, header  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
@@ -223,17 +223,6 @@ class DemoCommands:
             self.segment = i
             w = self.kin.inverse(*PATH[i][2])
             self.pub.publish(Float64MultiArray(data=[float(x) for x in w]))
-
-
-class Dispatch:
-    """The bench's one /clock subscription: each message to the callables in `to`."""
-
-    def __init__(self):
-        self.to = []
-
-    def __call__(self, msg):
-        for f in self.to:
-            f(msg)
 
 
 CLOCK = Dispatch()  # subscribed once (destroying a subscription under the spin is a race)
