@@ -19,14 +19,19 @@ except ImportError:  # pragma: no cover
     EventsExecutor = None
 
 
-def make_executor():
+def make_executor(node=None):
     """
-    Return the executor the nodes spin in.
+    Return the executor the node spins in.
 
-    The EventsExecutor unless MECANUM_BASE_EXECUTOR=single (bench/latency.py compares both)
-    or this rclpy has none.
+    The EventsExecutor unless MECANUM_BASE_EXECUTOR=single (bench/latency.py compares both),
+    this rclpy has none, or the node runs on sim time (use_sim_time): this rclpy's
+    EventsExecutor now and then runs a timer of the ROS clock twice at one step of /clock
+    and then skips its next period, so a stream of wheel commands on sim time would not
+    keep its period.
     """
-    if EventsExecutor is None or os.environ.get('MECANUM_BASE_EXECUTOR') == 'single':
+    sim_time = node is not None and node.get_parameter('use_sim_time').value
+    if EventsExecutor is None or sim_time or \
+            os.environ.get('MECANUM_BASE_EXECUTOR') == 'single':
         return SingleThreadedExecutor()
     return EventsExecutor()
 
@@ -43,7 +48,7 @@ def spin(node, done=None):
     its clean-up (the driver's zero command) runs once and to its end, however many more
     come (a signal left to its default action would end the process by it, code -2).
     """
-    executor = make_executor()
+    executor = make_executor(node)
     executor.add_node(node)
     stop = Future() if done is None else done
     signalled = []
