@@ -64,7 +64,7 @@ setup(
          sorted(glob.glob('launch/*.launch.xml') + glob.glob('launch/*.launch.py'))),
     ],
     # mcap, mcap-ros2-support: --record and mecanum_calibrate --bag (mecanum_base/bag.py)
-    install_requires=['setuptools', 'numpy', 'mcap', 'mcap-ros2-support'],
+    install_requires=['setuptools', 'numpy', 'pyyaml', 'mcap', 'mcap-ros2-support'],
     extras_require={'plot': ['matplotlib']},
     zip_safe=True,
     maintainer='mecanum_base maintainers',
