@@ -12,7 +12,6 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.clock import Clock, ClockType
-from rosidl_parser.definition import NamespacedType
 
 from .bag import type_name
 from .stamps import stamp_ns
@@ -144,21 +143,6 @@ def started(node, mode, rules):
     watcher = TopicWatcher(node, rules)
     node.get_logger().info(start_up_line(node, mode))
     return watcher
-
-
-def unchecked(msg_class):
-    """
-    Build a message of msg_class, and every message in it, whose fields are set unchecked.
-
-    rosidl's setters check each value's type and range (in Python, per element); a node that
-    refills one message with its own floats many times a second pays more for the checks
-    than for the publish. Only for values the node made itself, never for input.
-    """
-    msg = msg_class(check_fields=False)
-    for name, slot in zip(msg.get_fields_and_field_types(), msg.SLOT_TYPES):
-        if isinstance(slot, NamespacedType):
-            setattr(msg, name, unchecked(type(getattr(msg, name))))
-    return msg
 
 
 def stamp_to_sec(stamp):

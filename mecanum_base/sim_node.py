@@ -12,7 +12,6 @@ import array
 import math
 import time
 
-from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -26,10 +25,11 @@ from .clock_watch import ClockWatch
 from .fleet import Fleet, PER_ROBOT, SHARED
 from .frames import frame_ids
 from .params import SIM
-from .ros_common import BadInput, diagnostic_status, sole_publisher, started, unchecked
+from .ros_common import BadInput, diagnostic_status, sole_publisher, started
 from .ros_params import declare_schema
 from .ros_runtime import main_for
 from .stamps import set_stamp
+from .wire import ClockWire, JointStateWire, OdometryWire
 
 _CHUNK = 0.02  # longest a tick computes before the executor gets to run [wall s]
 _WATCH_PERIOD = 0.05  # how often the steady watchdog looks at the node clock [wall s]
@@ -45,7 +45,7 @@ def _plain(value):
 
 
 class _Robot:
-    """One base of the node: its topics, its reused messages, what it counts."""
+    """One base of the node: its topics, its feedback messages as bytes, what it counts."""
 
     def __init__(self, node, index, name):
         self.index, self.name = index, name
@@ -58,20 +58,23 @@ class _Robot:
                                  self.on_command, 10)
         self.states_pub = node.create_publisher(JointState, self.prefix + 'wheel_states', 10)
         self.truth_pub = node.create_publisher(Odometry, self.prefix + 'ground_truth', 10)
-        # Built once and refilled every period, unchecked: the node fills them with its own
-        # floats, and rosidl's per-field checks cost more than the publish itself.
-        self.states = unchecked(JointState)
-        self.truth = unchecked(Odometry)
+        # Serialized once and refilled every period (wire): a message converted and
+        # serialized by rclpy costs more than the physics of the period.
+        self.states_wire = self.truth_wire = None
         self.node = node
         self.diag_mark = None
         self.slip_mark = None
 
-    def configure(self, p, stamp):
-        """Take the robot's values (names, frames); every message shares the one stamp."""
+    def configure(self, p):
+        """Take the robot's values: its messages are laid out again when names or frames change."""
         self.p = p
-        self.states.name = list(p['wheel_joint_names'])
-        self.truth.header.frame_id, self.truth.child_frame_id = frame_ids(p)
-        self.states.header.stamp = self.truth.header.stamp = stamp
+        names = tuple(p['wheel_joint_names'])
+        if self.states_wire is None or self.states_wire.names != names:
+            self.states_wire = JointStateWire(names)
+        frames = frame_ids(p)
+        if self.truth_wire is None or \
+                (self.truth_wire.frame_id, self.truth_wire.child_frame_id) != frames:
+            self.truth_wire = OdometryWire(*frames)
 
     def on_command(self, msg):
         """Take one wheel_commands: four finite speeds, or a count of bad input."""
@@ -99,9 +102,7 @@ class MecanumSim(Node):
         self.pace_clock = Clock(clock_type=ClockType.STEADY_TIME) if self.own_time \
             else self.get_clock()
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.stamp = unchecked(TimeMsg)  # the one stamp of every feedback message
-        self.clock_msg = unchecked(ClockMsg)
-        self.clock_msg.clock = self.stamp
+        self.clock_wire = ClockWire()
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', 10) if self.own_time \
             else None
         self.robots = [_Robot(self, i, name)
@@ -171,7 +172,7 @@ class MecanumSim(Node):
             for r, values in zip(self.robots, per_robot):
                 self.fleet.configure(r.index, **{k: values[k] for k in PER_ROBOT + SHARED})
         for r, values in zip(self.robots, per_robot):
-            r.configure(values, self.stamp)
+            r.configure(values)
         self.clock_watch.configure(round(min(v['command_timeout'] for v in per_robot) * 1e9))
         timing = tuple(p[k] for k in _TIMING)
         if timing != self.timing:
@@ -256,31 +257,24 @@ class MecanumSim(Node):
             self.get_logger().info('the clock moves again')
             self.clock_stopped = False
 
-    def _set_stamp(self):
-        """Set the one stamp to the simulated time: /clock's when owning it, else the node's."""
+    def _stamp_ns(self):
+        """Return the simulated time as a stamp [ns]: /clock's when owning it, else the node's."""
         if self.own_time:
-            ns = round(self.fleet.time * 1e9)
-        else:
-            ns = self._anchor_ns + round((self.fleet.time - self._anchor_sim) * 1e9)
-        set_stamp(self.stamp, ns)
+            return round(self.fleet.time * 1e9)
+        return self._anchor_ns + round((self.fleet.time - self._anchor_sim) * 1e9)
 
     def _publish_feedback(self):
-        fleet = self.fleet
-        self._set_stamp()
+        """Publish the period's feedback, every message as its bytes (wire), one stamp."""
+        fleet, ns = self.fleet, self._stamp_ns()
         if self.clock_pub is not None:
-            self.clock_pub.publish(self.clock_msg)
+            self.clock_pub.publish(self.clock_wire.message(ns))
         positions, velocities, efforts = (a.tolist() for a in fleet.feedback())
         for r, base in zip(self.robots, fleet.bases):
-            i, states, truth = r.index, r.states, r.truth
-            states.position, states.velocity, states.effort = \
-                positions[i], velocities[i], efforts[i]
-            r.states_pub.publish(states)
-            pose, twist, true_pose = truth.pose.pose, truth.twist.twist, base.pose
-            position, q = pose.position, pose.orientation
-            position.x, position.y = true_pose.x, true_pose.y
-            q.z, q.w = math.sin(0.5 * true_pose.yaw), math.cos(0.5 * true_pose.yaw)
-            twist.linear.x, twist.linear.y, twist.angular.z = base.twist.tolist()
-            r.truth_pub.publish(truth)
+            i, pose = r.index, base.pose
+            r.states_pub.publish(r.states_wire.message(ns, positions[i], velocities[i],
+                                                       efforts[i]))
+            r.truth_pub.publish(r.truth_wire.message(ns, pose.x, pose.y, pose.yaw,
+                                                     *base.twist.tolist()))
 
     # Diagnostics -----------------------------------------------------------------------
 
@@ -291,8 +285,7 @@ class MecanumSim(Node):
         steps = max(1.0, (fleet.time - sim0) / fleet.h)
         rtf = (fleet.time - sim0) / max(now - wall0, 1e-9)
         msg = DiagnosticArray(status=[self._status(r, rtf, steps) for r in self.robots])
-        self._set_stamp()
-        msg.header.stamp = TimeMsg(sec=self.stamp.sec, nanosec=self.stamp.nanosec)
+        set_stamp(msg.header.stamp, self._stamp_ns())
         self.diag_pub.publish(msg)
 
     def _status(self, robot, rtf, steps):
