@@ -17,7 +17,10 @@ Run:  bash bench/run sim.py     (or, in the venv: python bench/sim.py)
   can), feedback at 100 Hz, on the demo path, in each dynamics_model; its real-time factor
   is the simulated time on /clock over the wall time it took, counted in this process;
   against the publish ceiling (this file run with --ceiling: a bare rclpy publisher of the
-  same messages per period) and today's node (BASELINE, from git), same run. And at real
+  same messages per period, typed) and today's node (BASELINE, from git), same run; and for
+  reference the same bare publisher sending the messages as serialized bytes, refilled as
+  the node refills them (--ceiling-bytes: mecanum_base.wire), what the node's publishing
+  costs without its physics. And at real
   time, the interval between wheel_states (p50, p99, max), today's node against the new.
 Results go to bench/results_sim.md.
 """
@@ -40,6 +43,7 @@ from mecanum_base.kinematics import MecanumKinematics  # noqa: E402
 from mecanum_base.odometry import Odometry  # noqa: E402
 from mecanum_base.ros_common import stamp_to_sec  # noqa: E402
 from mecanum_base.simulated_base import SimulatedBase  # noqa: E402
+from mecanum_base.wire import ClockWire, JointStateWire, OdometryWire  # noqa: E402
 from nav_msgs.msg import Odometry as OdometryMsg  # noqa: E402
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
@@ -163,13 +167,19 @@ class Baseline(NodeProcess):
                                      env=ros_env(), stdin=subprocess.DEVNULL)
 
 
-def _ceiling_main(seconds):
+CEILING = '--ceiling'  # the ceiling: typed messages, as plain rclpy code publishes them
+CEILING_BYTES = '--ceiling-bytes'  # the same as serialized bytes, refilled (wire)
+
+
+def _ceiling_main(seconds, serialized=False):
     """
     Publish as the ceiling does: a bare rclpy process, the node's messages per period.
 
     Per 10 ms feedback period, as fast as it can: a Clock, a JointState of four joints and
     an Odometry, each refilled and published as plain rclpy code does (default, checked
     message fields); no physics, no executor. The bench counts its /clock as the node's.
+    serialized: the same three messages as bytes instead, refilled from mecanum_base.wire
+    and published raw, as mecanum_sim publishes them.
     """
     rclpy.init()
     node = rclpy.create_node('bench_ceiling')
@@ -181,6 +191,14 @@ def _ceiling_main(seconds):
     truth.header.frame_id, truth.child_frame_id = 'odom', 'base_link'
     w = [1.0, 2.0, 3.0, 4.0]
     ns, end = 0, time.monotonic() + seconds
+    if serialized:
+        clock_wire, states_wire = ClockWire(), JointStateWire(states.name)
+        truth_wire = OdometryWire('odom', 'base_link')
+        while time.monotonic() < end and rclpy.ok():
+            ns += 10_000_000
+            clock_pub.publish(clock_wire.message(ns))
+            states_pub.publish(states_wire.message(ns, w, w, w))
+            truth_pub.publish(truth_wire.message(ns, 1.0, 2.0, 0.0, 0.1, 0.2, 0.3))
     while time.monotonic() < end and rclpy.ok():
         ns += 10_000_000
         stamp = TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
@@ -235,13 +253,14 @@ def node_rtf(test, seconds, params, label, process=NodeProcess):
     The /clock it publishes is counted in this process (its simulated time over the wall
     time between the first and the last message received); the demo path's commands come
     from this process too, by that clock. process is NodeProcess (mecanum_sim), Baseline
-    (today's node) or None (the bare publisher: no physics, no commands).
+    (today's node) or CEILING, CEILING_BYTES (the bare publisher: no physics, no commands).
     """
     ns = '/bench_sim_%s_%d' % (label, os.getpid())
     clock = Collector()
     CLOCK.to = [clock]
-    if process is None:
-        sim = subprocess.Popen([sys.executable, __file__, '--ceiling', str(seconds + 2.0)],
+    ceiling = process in (CEILING, CEILING_BYTES)
+    if ceiling:
+        sim = subprocess.Popen([sys.executable, __file__, process, str(seconds + 2.0)],
                                env=ros_env(), stdin=subprocess.DEVNULL)
     else:
         commands = DemoCommands(test, ns)
@@ -251,7 +270,7 @@ def node_rtf(test, seconds, params, label, process=NodeProcess):
             else process(ns, dict(AS_FAST_AS_POSSIBLE, command_timeout=0.0, **params))
     try:
         assert clock.wait_count(10, timeout=60.0), \
-            'no /clock from %s' % (sim.output() if process is not None else 'the ceiling')
+            'no /clock from %s' % ('the ceiling' if ceiling else sim.output())
         time.sleep(1.0)  # past the start-up
         clock.clear()
         time.sleep(seconds)
@@ -264,12 +283,12 @@ def node_rtf(test, seconds, params, label, process=NodeProcess):
         if back:
             t, times = t[back[-1]:], times[back[-1]:]
         if len(t) < 2:
-            tail = sim.output()[-2000:] if process is not None else ''
+            tail = sim.output()[-2000:] if not ceiling else ''
             print('  %s: no /clock in the window: %s' % (label, tail))
             return 0.0
         rtf = (t[-1] - t[0]) / (times[-1] - times[0])
     finally:
-        if process is None:
+        if ceiling:
             sim.wait()  # it ends by itself, `seconds` after it started
         else:
             sim.stop()
@@ -352,10 +371,11 @@ def main():
     node_best, jitter = {}, {'new': [], 'baseline': []}
     try:
         reported = node_rtf_reported(test, args.seconds)
-        # Rounds, interleaved: the ceiling, then each model in today's node and the new one;
-        # the best of each (the machine is shared). Then the jitter at real time, both nodes.
+        # Rounds, interleaved: the ceiling (typed, then as bytes), then each model in today's
+        # node and the new one; the best of each (the machine is shared). Then the jitter at
+        # real time, both nodes.
         for k in range(NODE_ROUNDS):
-            runs = [('ceiling', {}, None)] + [
+            runs = [('ceiling', {}, CEILING), ('ceiling, bytes', {}, CEILING_BYTES)] + [
                 (who + ': ' + label, params, process) for label, params in NODE_MODELS
                 for who, process in (('new', NodeProcess), ('baseline', Baseline))[
                     ::1 if k % 2 == 0 else -1]]
@@ -372,9 +392,10 @@ def main():
     finally:
         test.close()
         rclpy.try_shutdown()
-    ceiling = node_best['ceiling']
+    ceiling, raw = node_best['ceiling'], node_best['ceiling, bytes']
     pure = {label: rate / 1e3 for label, rate, _ in demo}  # x real time at 1 kHz
-    print('node: the bare publisher reaches %.1f x real time' % ceiling, flush=True)
+    print('node: the bare publisher reaches %.1f x real time (the ceiling), %.1f publishing '
+          'serialized bytes (%.2f of the ceiling)' % (ceiling, raw, raw / ceiling), flush=True)
     for label, _ in NODE_MODELS:
         new, old = node_best['new: ' + label], node_best['baseline: ' + label]
         print('node, %s: %.1f (%.2f of the ceiling), the old node %.1f (%.2f)'
@@ -415,25 +436,30 @@ def main():
         'simulated time on /clock over the wall time, counted in the bench process), against '
         'the publish ceiling, a bare rclpy process publishing the same three messages per '
         'feedback period (Clock, JointState, Odometry; plain rclpy, default checked message '
-        'fields, no physics) with the same subscriber on /clock; and the old node (commit '
-        '%s, run from git beside the new one). Same run, the best of %d interleaved rounds:'
-        % (BASELINE, NODE_ROUNDS),
+        'fields, no physics) with the same subscriber on /clock; for reference the same bare '
+        'publisher sending the three messages as serialized bytes, refilled per period from '
+        "mecanum_base.wire as the node does (what the node's publishing costs without its "
+        'physics); and the old node (commit %s, typed messages, run from git beside the new '
+        'one). Same run, the best of %d interleaved rounds:' % (BASELINE, NODE_ROUNDS),
         '',
         '| dynamics_model | node: real-time factor | node / ceiling | the old node | '
-        'old / ceiling | bound: P / (P + C) |',
+        'old / ceiling | bound: P R / ((P + R) C) |',
         '|---|---|---|---|---|---|',
         '| bare publisher (the ceiling, C) | %.1f | 1.00 | | | |' % ceiling,
+        '| bare publisher of serialized bytes (R) | %.1f | %.2f | | | |' % (raw, raw / ceiling),
     ] + ['| %s | %.1f | %.2f | %.1f | %.2f | %.2f |' % (
         label, node_best['new: ' + label], node_best['new: ' + label] / ceiling,
         node_best['baseline: ' + label], node_best['baseline: ' + label] / ceiling,
-        pure[label] / (pure[label] + ceiling))
+        pure[label] * raw / ((pure[label] + raw) * ceiling))
         for label, _ in NODE_MODELS] + [
         '',
         'The bound: per simulated second the node computes the physics (1 / P wall seconds, P '
-        'the real-time multiple of the pure model on the demo path, above) and publishes what '
-        'the ceiling publishes (1 / C); the publish call of rclpy holds the GIL, so the two '
-        'cannot overlap in one process, and the node reaches at most 1 / (1/P + 1/C): a '
-        'fraction P / (P + C) of the ceiling.',
+        'the real-time multiple of the pure model on the demo path, above) and publishes its '
+        'feedback as serialized bytes, as the bytes row does (1 / R); the publish call of '
+        'rclpy holds the GIL, so the two cannot overlap in one process, and the node reaches '
+        'at most 1 / (1/P + 1/R): a fraction P R / ((P + R) C) of the ceiling, above 1 where '
+        'the physics is cheap. (The old node publishes typed messages, as the ceiling does: '
+        'its bound is P / (P + C).)',
         '',
         'mecanum_sim, paper, at rest, nobody on /clock: %.1f x real time (sim_time in its '
         '/diagnostics over the wall).' % reported,
@@ -466,39 +492,50 @@ def main():
 NOTES = [
     '## Notes: where the time of the node went',
     '',
-    'Profiled with cProfile inside the process (the node class spun by its executor, '
-    'publish_clock, real_time_factor 0, feedback 100 Hz, 4 s; the machine shared, load '
-    'average 6-7 on 2 cores, so the absolute times are inflated):',
+    'Measured inside the process: the node class made as mecanum_sim makes it (publish_clock, '
+    'real_time_factor 0, feedback 100 Hz, one robot driven at a constant twist), each part '
+    "called 3000 times, the thread's CPU time per feedback period, the best of 5 (CPU "
+    'time, not wall time: the machine was shared, load average 3-6 on 2 cores); cProfile '
+    'for the split of the publishing. Before: the node publishing typed messages (built '
+    'once, refilled with unchecked fields); after: the same node publishing bytes (wire).',
     '',
-    '- The node before (paper model): of 4.0 s, the publish call of rclpy (in C: message '
-    'conversion, serialization, the DDS write) 1.7 s (42 %); the physics (the fast-path '
-    'product and the per-step pose integration) 1.3 s (32 %); filling the messages in '
-    'Python 0.25 s own time plus the per-field checks of the rosidl setters and a new '
-    'Clock and Time message per period (about 10 %); per-period bookkeeping '
-    '(context.ok(), the stamp, the watchdog) about 5 %; the executor about 2 %.',
-    '- The same publish call costs several times more inside the node (25-80 us per '
-    'message under this load) than in a tight loop of publishes (3-11 us): interleaved '
-    'with the physics its code runs cold, and the machine is shared. Not in the node code.',
-    '- Changed: the three messages are built once and refilled with unchecked fields (the '
-    'node fills them with its own floats; ros_common.unchecked), one stamp object shared by '
-    'all three, context.ok() every 16th period, diagnostics and the clock watch on timers '
-    'of their own. After: publish and physics are about 90 % of the time of the node '
-    '(roller_contact: the stick fast path 37 %, publish 24 % under cProfile).',
-    '- The publish call of rclpy holds the GIL (measured: a Python loop beside a publishing '
-    'thread ran at 6 % of its speed), so publishing cannot overlap the physics in one '
-    'process: the bound column above. Where the physics costs as much as the publishing '
-    '(every model but paper), 0.7 of the ceiling is out of reach for this design; the '
-    'physics must get cheaper first.',
-    '- The refilled messages save little: in one process, the old and the new node, 2000 '
-    'periods of publishing each, five times alternately: 26-32 us per period for both. On '
-    'this shared machine the node is as fast as before within the noise (the rounds above '
-    'scatter by a factor of two; the best of each is shown, so a single lucky round can '
-    'even pass the bound).',
+    '| per feedback period [us] | paper | rigid_body | roller_contact, mu 0.8 | '
+    'roller_contact, mu 0.3 |',
+    '|---|---|---|---|---|',
+    '| physics (fleet.advance) | 19.5 | 38.2 | 45.8 | 43.0 |',
+    '| publishing the three messages, before (typed) | 25.9 | 25.7 | 25.9 | 29.0 |',
+    '| publishing the three messages, after (bytes) | 11.4 | 12.0 | 12.9 | 11.8 |',
+    '| the whole period in the tick loop, before | 53.3 | 74.4 | 80.5 | 80.8 |',
+    '| the whole period in the tick loop, after | 36.9 | 58.0 | 61.6 | 61.2 |',
+    '',
+    "- Before, the publishing was half the node's time or more: the three publish calls of "
+    'rclpy, in C, converting each Python message into its C struct and serializing it '
+    '(rclpy.serialization.serialize_message of the three alone: 18 us; the same three '
+    'published as bytes: 3.8 us, in a tight loop), and filling the messages in Python. '
+    "The publish call holds the GIL, so this time adds to the physics'.",
+    '- Changed: each feedback message is kept as its CDR bytes (mecanum_base.wire: laid out '
+    'once from its frame ids and joint names, again only when those change), refilled per '
+    'period with struct.pack_into at fixed offsets (the stamp, the joint values, the pose '
+    'and twist) and published as bytes, which rclpy sends as they are. What subscribers '
+    "receive is the same message (the tests compare the bytes with serialize_message's).",
+    "- After (paper), of the 11.4 us of publishing: the three publish calls 3.8 us (rclpy's "
+    'publish_raw 1.9 us, its Python wrapper the rest), refilling the three byte templates '
+    '2.2 us, the feedback arrays (fleet.feedback, tolist) and the twist 2 us, the loop and '
+    "the stamp the rest. The node's own code is now a small part of the period: the "
+    'physics is 55-75 % of it.',
+    '- The whole period costs 5-8 us more than its physics and publishing measured apart: '
+    'interleaved, each runs with caches the other has used. The per-period bookkeeping of '
+    "the tick (the watchdog, the chunk's time, context.ok() every 16th period) is below "
+    '0.5 us; the executor, once per 20 ms chunk, nothing measurable.',
+    '- The ceiling still publishes typed messages (the definition of the target), so it '
+    'pays what the node paid before; the bytes row is the same publisher refilling and '
+    "publishing wire's bytes, the cheapest publishing this design has. Where the physics "
+    'is cheaper than that of roller_contact the node passes 0.7 of the ceiling, and it '
+    'can pass the ceiling itself (the bound above 1); the rest is the physics.',
 ]
 
-
 if __name__ == '__main__':
-    if len(sys.argv) == 3 and sys.argv[1] == '--ceiling':
-        _ceiling_main(float(sys.argv[2]))
+    if len(sys.argv) == 3 and sys.argv[1] in (CEILING, CEILING_BYTES):
+        _ceiling_main(float(sys.argv[2]), serialized=sys.argv[1] == CEILING_BYTES)
     else:
         main()
