@@ -135,20 +135,29 @@ def test_ground_truth_twist_is_the_forward_kinematics_of_wheel_states(
 
 
 def test_ground_truth_frames_from_the_shared_frame_parameters(launch, test_node, namespace):
-    """tf_frame_prefix, odom_frame_id and base_frame_id: the driver's schema entries."""
+    """
+    tf_frame_prefix, odom_frame_id and base_frame_id: the driver's schema entries.
+
+    Set at run time, the frames and the joint names (wheel_joint_names) are in the next
+    messages: the node lays its serialized messages out again.
+    """
     sim = launch('mecanum_sim', namespace=namespace,
                  params={'tf_frame_prefix': namespace, 'base_frame_id': 'base_footprint'})
     truth = test_node.collect(Odometry, namespace + '/ground_truth', depth=1000)
+    states = test_node.collect(JointState, namespace + '/wheel_states', depth=1000)
     prefix = namespace.lstrip('/') + '/'
     frames = (prefix + 'odom', prefix + 'base_footprint')
     m = truth.wait_for(lambda m: (m.header.frame_id, m.child_frame_id) == frames)
     assert m is not None, (truth.last, sim.output())
-    result = test_node.set_parameters(namespace + '/mecanum_sim',
-                                      {'tf_frame_prefix': '', 'odom_frame_id': 'world'})
+    names = ['wheel_fr', 'wheel_fl', 'wheel_rl_longer_name', 'wheel_rr']
+    result = test_node.set_parameters(namespace + '/mecanum_sim', {
+        'tf_frame_prefix': '', 'odom_frame_id': 'world', 'wheel_joint_names': names})
     assert all(r.successful for r in result), [r.reason for r in result]
     m = truth.wait_for(lambda m: (m.header.frame_id, m.child_frame_id) == (
         'world', 'base_footprint'))
     assert m is not None, (truth.last, sim.output())
+    assert states.wait_for(lambda m: list(m.name) == names) is not None, \
+        (states.last, sim.output())
 
 
 def test_watchdog_stops_the_wheels(launch, test_node, namespace):
