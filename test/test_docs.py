@@ -7,7 +7,9 @@ as a user runs them, every topic they publish or take (with its type), every ser
 key of their /diagnostics, every watched topic and every kind of bad input: none missing
 from the page, none on the page that the code does not have. The bad-input kinds come from
 the running node (each counted from 0) and from the code that counts them (the `.bad('kind'`
-calls, read from the source). The README names every module in its layout and every
+calls, read from the source). The same for the parameters refused only together: every
+check across parameters (params.COMBINATIONS) of each node, named as its refusal names
+them, and nothing else. The README names every module in its layout and every
 executable. README.md and docs/*.md link to nothing outside the repository, every relative
 link and picture resolves (anchors included), and no issue numbers are quoted; the LICENSE is
 the Apache-2.0 that package.xml names.
@@ -219,6 +221,24 @@ def test_the_readme_layout_names_every_module():
         if name != '__init__.py':
             assert re.search(r'`(mecanum_base/)?%s`' % re.escape(name), layout), \
                 'the README layout does not name %s' % name
+
+
+def test_every_combination_refusal_is_documented_and_every_documented_one_exists():
+    words = nodes()
+    rows = section_rows('Refusals')
+    assert rows, 'docs/interface.md Refusals: no table of the combinations'
+    for word in words.values():
+        # the names as the refusal words them: 'parameter a, b: (1, 2) refused, ...'
+        refused = {', '.join(names) for names, _ in params.combinations(word)}
+        documented = {code(r['parameters']) for r in rows
+                      if word in node_words(r['node'], set(words.values()))}
+        assert refused == documented, (
+            'docs/interface.md Refusals, %s: not documented %s, never refused %s' % (
+                word, sorted(refused - documented), sorted(documented - refused)))
+    assert all(r['refused when'] for r in rows)
+    # every check of the schema is some node's
+    assert {names for names, _ in params.COMBINATIONS} == {
+        names for word in words.values() for names, _ in params.combinations(word)}
 
 
 # The nodes, run ---------------------------------------------------------------------------
