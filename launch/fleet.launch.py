@@ -3,6 +3,7 @@ A fleet of simulated bases in one mecanum_sim, and one mecanum_driver per base.
 
     ros2 launch mecanum_base fleet.launch.py count:=5
     ros2 launch mecanum_base fleet.launch.py robots:='[alpha, beta]' real_time_factor:=2.0
+    ros2 launch mecanum_base fleet.launch.py count:=2 calibration_file:=calib.yaml
 
 Base robot1's topics are /robot1/cmd_vel, /robot1/odom, /robot1/ground_truth, its frames
 robot1/odom and robot1/base_link; one /clock for all (use_sim_time:=true, the default).
@@ -17,7 +18,7 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from mecanum_base.launch_plan import fleet_plan
+from mecanum_base.launch_plan import fleet_plan, parameter_files
 
 ARGUMENTS = (
     ('count', '2', 'number of bases, named robot1 ... robot<count> (unless robots is given)'),
@@ -29,6 +30,9 @@ ARGUMENTS = (
     ('params_file', os.path.join(get_package_share_directory('mecanum_base'), 'config',
                                  'mecanum_base.yaml'),
      'parameter file of every node (one file serves both; <name>.<parameter> for one base)'),
+    ('calibration_file', '',
+     "the drivers' calibration (the file mecanum_calibrate writes), loaded after params_file; "
+     'a section /<name>/mecanum_driver for one base; empty: none'),
 )
 
 
@@ -39,7 +43,8 @@ def _nodes(context):
                       value['real_time_factor'])
     return [Node(package='mecanum_base', executable=start.executable,
                  name=start.executable, namespace=start.namespace, output='screen',
-                 parameters=[value['params_file'], start.params])
+                 parameters=parameter_files(start, value['params_file'],
+                                            value['calibration_file']) + [start.params])
             for start in plan]
 
 

@@ -3,7 +3,8 @@ What launch/fleet.launch.py starts, as plain data: the fleet sim and one driver 
 
 Pure Python; no frames of its own (each driver's tf_frame_prefix is its base's name, as the
 fleet sim names that base's frames). The launch file turns each Start into a launch_ros
-Node; the tests check the plan here and that the file maps it one to one.
+Node with its parameter files (`parameter_files`); the tests check the plan here and that
+the file maps it one to one.
 """
 
 from collections import namedtuple
@@ -55,3 +56,16 @@ def fleet_plan(count='2', robots='', use_sim_time='true', real_time_factor='1.0'
                                               'tf_frame_prefix': name})
                for name in names]
     return [sim] + drivers
+
+
+def parameter_files(start, params_file, calibration_file=''):
+    """
+    Return the parameter files of one Start, in the order they load (the later ones win).
+
+    Every node takes params_file; a driver then its calibration_file (the file
+    mecanum_calibrate writes), where one is given: as the XML launch files load them.
+    """
+    files = [params_file]
+    if start.executable == 'mecanum_driver' and str(calibration_file).strip():
+        files.append(calibration_file)
+    return files

@@ -24,7 +24,7 @@ from mecanum_base.demo import PATH
 from mecanum_base.fleet import Fleet, PER_ROBOT, SHARED
 from mecanum_base.harness import CONFIG, diagnostics, LIB_DIR, SHARE_DIR, wait_until
 from mecanum_base.kinematics import MecanumKinematics
-from mecanum_base.launch_plan import fleet_plan, robot_names, Start
+from mecanum_base.launch_plan import fleet_plan, parameter_files, robot_names, Start
 from mecanum_base.odometry import yaw_of_quaternion
 from mecanum_base.params import BY_NAME
 from mecanum_base.ros_common import stamp_to_sec
@@ -36,6 +36,7 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+import yaml
 
 D = {name: p.default for name, p in BY_NAME.items()}
 KIN = MecanumKinematics(D['wheel_radius'], D['half_track_width'], D['half_wheelbase'])
@@ -359,10 +360,20 @@ def _load_with_recording_stand_ins(monkeypatch):
     return module
 
 
+def test_the_calibration_file_is_the_drivers_and_comes_after_the_params_file():
+    sim, *drivers = fleet_plan('2')
+    assert parameter_files(sim, CONFIG, '') == [CONFIG]
+    assert parameter_files(sim, CONFIG, '/c.yaml') == [CONFIG]  # the sim has no calibration
+    for driver in drivers:
+        assert parameter_files(driver, CONFIG, '') == [CONFIG]  # none: the main file alone
+        assert parameter_files(driver, CONFIG, '/c.yaml') == [CONFIG, '/c.yaml']
+
+
 @pytest.mark.parametrize('given', [{}, {'count': '3', 'real_time_factor': '2.5'},
-                                   {'robots': '[alpha, beta]', 'use_sim_time': 'false'}])
+                                   {'robots': '[alpha, beta]', 'use_sim_time': 'false'},
+                                   {'calibration_file': '/path/calibration.yaml'}])
 def test_the_launch_file_starts_the_plan(monkeypatch, given):
-    """Each node of generate_launch_description is a Start of the plan, with the params file."""
+    """Each node of generate_launch_description is a Start of the plan, with its files."""
     module = _load_with_recording_stand_ins(monkeypatch)
     description = module.generate_launch_description()
     (entities,) = description.args
@@ -372,8 +383,9 @@ def test_the_launch_file_starts_the_plan(monkeypatch, given):
         assert e.kwargs['description'].strip(), name
         values[name] = e.kwargs['default_value']
     assert os.path.samefile(values['params_file'], CONFIG)
+    assert values['calibration_file'] == ''  # none
     assert set(values) == {'count', 'robots', 'use_sim_time', 'real_time_factor',
-                           'params_file'}
+                           'params_file', 'calibration_file'}
     values.update(given)
     nodes = entities[-1].kwargs['function'](values)
     plan = fleet_plan(values['count'], values['robots'], values['use_sim_time'],
@@ -383,7 +395,10 @@ def test_the_launch_file_starts_the_plan(monkeypatch, given):
         assert node.kwargs == {
             'package': 'mecanum_base', 'executable': start.executable,
             'name': start.executable, 'namespace': start.namespace, 'output': 'screen',
-            'parameters': [values['params_file'], start.params]}
+            'parameters': parameter_files(start, values['params_file'],
+                                          values['calibration_file']) + [start.params]}
+        calibrated = start.executable == 'mecanum_driver' and 'calibration_file' in given
+        assert len(node.kwargs['parameters']) == (3 if calibrated else 2)
         assert os.access(os.path.join(LIB_DIR, start.executable), os.X_OK)
 
 
@@ -409,18 +424,31 @@ def test_the_launch_file_with_the_real_launch_packages():
     assert len(nodes) == 4
 
 
-def test_the_fleet_comes_up_as_the_launch_file_starts_it(launch, test_node, namespace):
+def test_the_fleet_comes_up_as_the_launch_file_starts_it(launch, test_node, namespace,
+                                                         tmp_path):
     """
-    What `ros2 launch mecanum_base fleet.launch.py count:=2` starts, started here.
+    What `ros2 launch mecanum_base fleet.launch.py count:=2 calibration_file:=...` starts.
 
     Each Start of the plan as a process (under the test's namespace, as a pushed namespace
-    would put it), with the installed parameter file: a cmd_vel to robot2 moves robot2,
-    in its frames, on the sim's one /clock, and robot1 stays where it is.
+    would put it), with the files the launch file gives it (the installed parameter file;
+    the drivers also the calibration, whose section for robot2 only robot2 takes): a
+    cmd_vel to robot2 moves robot2, in its frames, on the sim's one /clock, and robot1 stays
+    where it is.
     """
+    calibration = tmp_path / 'calibration.yaml'
+    calibration.write_text('%s/robot2/mecanum_driver:\n  ros__parameters:\n'
+                           '    rotation_scale: 0.95\n' % namespace)
     started = []
-    for start in fleet_plan('2'):
+    for i, start in enumerate(fleet_plan('2')):
         ns = namespace + ('/' + start.namespace if start.namespace else '')
-        started.append(launch(start.executable, namespace=ns, params=start.params))
+        # as launch_ros hands a Node its parameters: the files, then the dict as a file
+        given = tmp_path / ('params%d.yaml' % i)
+        given.write_text(yaml.safe_dump({'/**': {'ros__parameters': start.params}}))
+        files = []
+        for f in parameter_files(start, CONFIG, str(calibration)) + [str(given)]:
+            files += ['--params-file', f]
+        started.append(launch(start.executable, namespace=ns, config=False,
+                              extra_args=files))
     odom = {n: test_node.collect(Odometry, '%s/%s/odom' % (namespace, n), depth=1000)
             for n in ('robot1', 'robot2')}
     truth = test_node.collect(Odometry, namespace + '/robot2/ground_truth', depth=1000)
@@ -428,10 +456,10 @@ def test_the_fleet_comes_up_as_the_launch_file_starts_it(launch, test_node, name
     assert test_node.wait_for_subscribers(pub), [p.output() for p in started]
     cmd = Twist()
     cmd.linear.y = 0.2
-    end = time.monotonic() + 2.0
-    while time.monotonic() < end:
-        pub.publish(cmd)
-        time.sleep(0.05)
+    # commanded until robot2 has moved (in simulated time: the sim is the clock)
+    assert wait_until(lambda: pub.publish(cmd) or (
+        odom['robot2'].last is not None and odom['robot2'].last.pose.pose.position.y > 0.01),
+        15.0, period=0.05), [p.output() for p in started]
     logs = [p.output() for p in started]
     assert all(p.alive() for p in started), logs
     moved = odom['robot2'].wait_for(lambda m: m.pose.pose.position.y > 0.01)
@@ -442,3 +470,7 @@ def test_the_fleet_comes_up_as_the_launch_file_starts_it(launch, test_node, name
     still = odom['robot1'].last
     assert still is not None and abs(still.pose.pose.position.y) < 1e-6, logs
     assert test_node.node.count_publishers('/clock') == 1
+    for name, rotation_scale in (('robot1', 1.0), ('robot2', 0.95)):
+        got = test_node.get_parameters('%s/%s/mecanum_driver' % (namespace, name),
+                                       ['rotation_scale', 'wheel_radius'])
+        assert got == {'rotation_scale': rotation_scale, 'wheel_radius': 0.05}, (name, logs)
