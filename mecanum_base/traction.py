@@ -32,10 +32,17 @@ roller_contact), derived here for the follower:
    centre of mass unloads the leading pair: forward  a_x <= mu g / (sqrt2 + mu h / b),
    sideways  a_y <= mu g / (sqrt2 + mu h / a); an angular acceleration takes its share of
    every contact's force (|Iz alpha / (m k)| off the same sum).
-Left out: the rolling resistance across the rollers (contact.py's c_rr N_i along t_i), a
-force the rollers' friction must also balance, about c_rr / mu of the bound (3 % at
-mu 0.3, c_rr 0.01): `margin` (the follower's traction_margin, 0.8) covers it, and the
-speed loops' overshoot.
+Left out: rolling resistance. contact.py solves it as set-valued friction across the
+rollers, phi_i along t_i with |phi_i| <= c_rr N_i, together with the axial friction; the two
+bounds are a box, so it takes nothing of mu N_i at its own contact, but it moves the bound.
+A roller that rolls (rho_i != 0) drags, phi_i = -c_rr N_i sign(rho_i), a force on the body
+the rollers' axial friction must then balance as well (step 2 with T's body rows times
+phi on the right): speeding up along the motion the bound shrinks by about c_rr / mu
+(sideways or on a diagonal with c = 0 and h = 0, by exactly that: 3 % at mu 0.3,
+c_rr 0.01), braking it grows as much. Where no roller rolls (straight ahead or back,
+rho = 0) phi is static friction the contact passes beside lambda, and the bound grows by up
+to c_rr / mu. `margin` (the follower's traction_margin, 0.8) covers the loss, and the speed
+loops' overshoot (test_traction.py).
 """
 
 import math

@@ -3,6 +3,7 @@ The traction polytope (traction.py) against the simulated base's contact model (
 
 The body model is driven with the wheel torques that give an acceleration q exactly while
 every contact sticks; at the polytope's bound no contact slides, 20 % beyond it one does.
+Rolling resistance, which the polytope leaves out, moves the bound by c_rr / mu either way.
 """
 
 import math
@@ -32,27 +33,39 @@ def _pair(mu=0.3, com=(0.0, 0.0, 0.1), margin=1.0, rolling_resistance=0.0, a=Non
     return body, traction
 
 
-def _drive(body, traction, q, steps=30, twist=(0.0, 0.0, 0.0)):
+def _drive(body, q, steps=30, twist=(0.0, 0.0, 0.0)):
     """
     Step the body with the torques for centre-of-mass acceleration q; return slid, q seen.
 
-    u_i = Iw (w+_i - w_i)/h + d w+_i + (r/sqrt2) lambda_i (contact.py's viscous friction is
-    implicit), lambda = the polytope's forces:
-    with those torques the stick solution of contact.py's step is exactly q. The loads start
-    as those of q (a steady acceleration: the load transfer of the last step's).
+    u_i = Iw (w+_i - w_i)/h + d w+_i - (W lambda + T phi)_i (contact.py's viscous friction
+    is implicit; the wheel rows of its W and T), where the body's rows hold, with rolling
+    resistance phi_i = -c_rr N_i sign(rho_i) at its bound on a rolling roller (0 on one
+    that does not roll: static, the motion needs none of it), and the speed loops give no
+    torque along n:
+        W_body lambda = (m a, Iz alpha) - T_body phi,   n . (W_wheel lambda + T_wheel phi) = 0
+    (without rolling resistance lambda = the polytope's forces). With those torques the
+    stick solution of contact.py's step is exactly q. The loads start as those of q (a
+    steady acceleration: the load transfer of the last step's).
     """
-    h, r = body.h, body.radii
+    h = body.h
     body.set_state(twist, np.zeros(4))
     body.roll()
     body.accel[:] = q[:2]  # the loads of a steady acceleration (contact.py: the last step's)
     slid, seen = False, []
-    lam = traction.forces(q)
+    mass = np.array([body.mass, body.mass, body.m_diag[2]])
+    n = np.array([1.0, 1.0, -1.0, -1.0])
+    A = np.vstack([body.W[:3], n @ body.W[3:]])
     for _ in range(steps):
         nu_rot = body._rotated(body.nu)
         v_next = nu_rot[:3] + h * np.asarray(q)
         w, w_next = body.nu[3:], body.G @ v_next
-        u = body.wheel_inertia * (w_next - w) / h + body.viscous_friction * w_next + \
-            r * math.sqrt(0.5) * lam
+        rho = body.T.T @ np.concatenate([v_next, w_next])
+        rolls = np.abs(rho) > 1e-9 * (1.0 + np.abs(v_next).max())
+        phi = -body.c_rr * body.loads(q[:2]) * np.sign(rho) * rolls
+        lam = np.linalg.solve(A, np.concatenate([mass * q - body.T[:3] @ phi,
+                                                 [-n @ (body.T[3:] @ phi)]]))
+        u = body.wheel_inertia * (w_next - w) / h + body.viscous_friction * w_next - \
+            body.W[3:] @ lam - body.T[3:] @ phi
         body.step(u)
         slid = slid or bool(body.sliding.any())
         seen.append(((body.nu[:3] - nu_rot[:3]) / h).copy())
@@ -103,11 +116,11 @@ def test_forces_and_loads_are_the_contact_models():
 def test_at_the_bound_no_slip_beyond_it_slip(direction, com):
     body, traction = _pair(0.3, com=com)
     q = np.array(direction) * traction.scale(direction)
-    slid, seen = _drive(body, traction, 0.999 * q)
+    slid, seen = _drive(body, 0.999 * q)
     assert not slid
     assert np.allclose(seen[-1], 0.999 * q, rtol=1e-6, atol=1e-9)  # it is that acceleration
     body, traction = _pair(0.3, com=com)
-    assert _drive(body, traction, 1.2 * q)[0]
+    assert _drive(body, 1.2 * q)[0]
 
 
 @settings(deadline=None, max_examples=40)
@@ -120,9 +133,34 @@ def test_the_bound_is_the_slip_limit_everywhere(ax, ay, alpha, mu, h, a, b, vx, 
         return
     body, traction = _pair(mu, com=(0.0, 0.0, h), a=a, b=b)
     q = direction * traction.scale(direction)
-    assert not _drive(body, traction, 0.999 * q, 10, (vx, vy, wz))[0]
+    assert not _drive(body, 0.999 * q, 10, (vx, vy, wz))[0]
     body, traction = _pair(mu, com=(0.0, 0.0, h), a=a, b=b)
-    assert _drive(body, traction, 1.2 * q, 10, (vx, vy, wz))[0]
+    assert _drive(body, 1.2 * q, 10, (vx, vy, wz))[0]
+
+
+@pytest.mark.parametrize('direction, twist, factor', [
+    ((0.0, 1.0, 0.0), (0.0, 0.4, 0.0), -1.0),   # sideways, speeding up: a drag to balance
+    ((1.0, -1.0, 0.0), (0.3, -0.3, 0.0), -1.0),  # the diagonal, speeding up
+    ((0.0, -1.0, 0.0), (0.0, 0.4, 0.0), 1.0),   # sideways, braking: the drag helps
+    ((1.0, 0.0, 0.0), (0.0, 0.0, 0.0), 1.0),    # straight ahead: static, it passes force
+])
+def test_rolling_resistance_moves_the_bound_by_c_rr_over_mu(direction, twist, factor):
+    """
+    The bound leaves rolling resistance out; contact.py's moves it by c_rr / mu either way.
+
+    Rolling rollers drag (their axial friction must balance it: less when speeding up, more
+    when braking); rollers that do not roll (straight ahead) hold it as static friction,
+    which the contact passes too. Centre of mass at the centre, on the floor: exactly.
+    """
+    mu, c_rr = 0.3, 0.03
+    _, traction = _pair(mu, com=(0.0, 0.0, 0.0))
+    q = np.array(direction) * traction.scale(direction) * (1.0 + factor * c_rr / mu)
+    body, _ = _pair(mu, com=(0.0, 0.0, 0.0), rolling_resistance=c_rr)
+    slid, seen = _drive(body, 0.999 * q, 30, twist)
+    assert not slid
+    assert np.allclose(seen[-1], 0.999 * q, rtol=1e-6, atol=1e-9)  # it is that acceleration
+    body, _ = _pair(mu, com=(0.0, 0.0, 0.0), rolling_resistance=c_rr)
+    assert _drive(body, 1.001 * q, 30, twist)[0]
 
 
 def test_rolling_resistance_is_inside_the_margin():
@@ -131,7 +169,9 @@ def test_rolling_resistance_is_inside_the_margin():
         body, traction = _pair(0.3, com=(0.0, 0.0, 0.1), margin=0.8,
                                rolling_resistance=D['rolling_resistance'])
         q = np.array(direction) * traction.scale(direction)
-        assert not _drive(body, traction, q, 30, (0.4, -0.3, 0.5))[0]
+        slid, seen = _drive(body, q, 30, (0.4, -0.3, 0.5))
+        assert not slid
+        assert np.allclose(seen[-1], q, rtol=1e-6, atol=1e-9)
 
 
 def test_com_acceleration_of_an_offset_centre():
