@@ -19,6 +19,12 @@ except ImportError:  # pragma: no cover
     EventsExecutor = None
 
 
+# How long one spin of the executor lasts [s]: how long a signal may wait to be seen. Ten
+# returns to Python a second are lost in a node's own CPU (an idle driver: 1.9 % of a core
+# with 1 s slices, 1.8 % with these, on a loaded machine).
+SLICE = 0.1
+
+
 def make_executor(node=None):
     """
     Return the executor the node spins in.
@@ -40,8 +46,10 @@ def spin(node, done=None):
     """
     Spin until Ctrl-C or SIGTERM (or until the future done completes), then clean up.
 
-    The executor is spun in one-second slices: in this rclpy the EventsExecutor's untimed
-    spin() holds a core at 100 % and does not see SIGINT. The signals only end the loop;
+    The executor is spun in slices of SLICE: in this rclpy the EventsExecutor's untimed
+    spin() holds a core at 100 % and does not see SIGINT, and a timed one sees a signal only
+    when its slice ends (Python runs the handler then), so a stop waits up to a slice. The
+    signals only end the loop;
     the node is destroyed and rclpy shut down after it, so no callback runs on a context
     that is gone (rclpy's own handler shuts the context down under a running callback).
     After a signal ended it, SIGINT and SIGTERM are ignored: the process is stopping, and
@@ -61,7 +69,7 @@ def spin(node, done=None):
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         while rclpy.ok() and not stop.done():
-            executor.spin_until_future_complete(stop, timeout_sec=1.0)
+            executor.spin_until_future_complete(stop, timeout_sec=SLICE)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -181,9 +181,10 @@ def _demo_path_error(launch, test_node, ns, driver_args=(), sim_params=SIM):
     p, t = last.pose.pose.position, true_at[stamp_to_sec(last.header.stamp)]
     # the longest feedback interval the driver saw (sim s): load shows here, in the message
     stamps = sorted(stamp_to_sec(m.header.stamp) for m in odom.messages)
-    # /clock is one topic for every namespace: this sim stops before the next one starts
-    driver.stop()
+    # /clock is one topic for every namespace: this sim stops before the next one starts (and
+    # before the driver, whose zero command on exit would wait for the sim's acknowledgement)
     sim.stop()
+    driver.stop()
     return float(np.hypot(p.x - t.x, p.y - t.y)), float(np.max(np.diff(stamps)))
 
 
@@ -210,8 +211,8 @@ def test_end_to_end_live_calibration_cuts_the_demo_path_error_tenfold(
                            timeout=300)
     # /clock is one topic for every namespace: two sims publishing it at once would give the
     # demo runs' drivers a clock that jumps between the two
-    driver.stop()
     sim.stop()
+    driver.stop()
     assert code == 0, text
     live = _factors(out)
     # The sim's rigid body rolls without slip on wheels of radius r s_i: the calibrated model

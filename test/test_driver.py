@@ -69,6 +69,17 @@ class Driver:
         topics = {self.ns + '/odom', self.ns + '/wheel_commands'}
         return [s for s in self.node.node.subscriptions if s.topic_name in topics]
 
+    def unsubscribe(self):
+        """
+        Destroy the test node's subscriptions to this driver's odom and wheel_commands.
+
+        Before a test's driver is stopped after the test: its zero command on exit waits (up
+        to a second) for every matched subscription's acknowledgement, which a reliable
+        writer gets only after its next heartbeat; with none left it exits at once.
+        """
+        for s in self._subs():
+            self.node.node.destroy_subscription(s)
+
     def send(self, vx, vy, wz):
         """Publish one cmd_vel."""
         t = Twist()
@@ -212,11 +223,17 @@ def shared(node):
 
 @pytest.fixture
 def driver(node, namespace, launch):
-    """Start drivers of this test's own, with the given parameters."""
+    """Start drivers of this test's own, with the given parameters; stopped after it."""
+    started = []
+
     def start(stamped=False, extra_args=(), **params):
-        return Driver(node, namespace, params, stamped=stamped, start=launch,
-                      extra_args=extra_args)
-    return start
+        d = Driver(node, namespace, params, stamped=stamped, start=launch,
+                   extra_args=extra_args)
+        started.append(d)
+        return d
+    yield start
+    for d in started:  # then launch stops them, with no one to wait for
+        d.unsubscribe()
 
 
 class SimClock:
@@ -929,7 +946,7 @@ def test_parameters_described_with_ranges(driver, node):
 
 def test_command_rate_storm_keeps_the_stream(driver, node):
     """
-    Keep the stream under 200 sets/s of command_rate (50 <-> 100 Hz, the parameter service).
+    Keep the stream under up to 200 sets/s of command_rate (50 <-> 100 Hz, by the service).
 
     At least the lower rate: a timer re-created at every change would never fire.
     """
@@ -948,11 +965,14 @@ def test_command_rate_storm_keeps_the_stream(driver, node):
         d.wheels.clear()
         start = time.monotonic()
         futures = []
-        for i in range(400):  # 2 s at 200 sets/s
+        for i in range(400):  # 2 s at 200 sets/s, fewer if the answers come slower:
+            # at most 5 unanswered, as the service's queues (depth 10) of a client that
+            # reads its answers late would drop the rest, and their futures never complete
+            assert wait_until(lambda: sum(not f.done() for f in futures[-5:]) < 5, 10.0)
             futures.append(client.call_async(requests[i % 2]))
             time.sleep(max(0.0, start + (i + 1) * 0.005 - time.monotonic()))
         end = time.monotonic()
-        assert wait_until(lambda: all(f.done() for f in futures), 30.0)  # all answered
+        assert wait_until(lambda: all(f.done() for f in futures), 10.0)  # all answered
         assert all(r.successful for f in futures for r in f.result().results)
     finally:
         node.node.destroy_client(client)
