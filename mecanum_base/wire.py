@@ -10,7 +10,8 @@ changes every feedback period (the stamp, the joint values, the pose and the twi
 packed in place at offsets found then. `message(...)` returns the bytes to publish.
 
 The layout is CDR (XCDR version 1, little endian) as Fast DDS, ROS 2's default middleware,
-writes it (rclpy.serialization.serialize_message gives the same; every rmw reads it):
+writes it (rclpy.serialization.serialize_message gives the same; it is what the DDS
+middlewares of ROS 2 exchange):
 
 - a 4-byte encapsulation header, 00 01 00 00 (plain CDR, little endian, no options);
 - then the fields in the order of the .msg definition, nested messages inline, each
