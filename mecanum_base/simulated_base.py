@@ -406,12 +406,26 @@ class SimulatedBase:
 
     def _fast_done(self, done, nu, accel, wheel_sums, z, u):
         """Hand the state of `done` fast-path steps back: the body, wheels, ESCs."""
+        self.take_fast_steps(done, np.array(nu, dtype=float), np.array(accel, dtype=float),
+                             self.q + self.h * np.array(wheel_sums),
+                             np.array(z, dtype=float), np.array(u, dtype=float))
+
+    def take_fast_steps(self, done, nu, accel, q, z, u, pose=None):
+        """
+        Take the state after `done` fast-path steps (body models) taken elsewhere.
+
+        The scalar fast paths above, or fleet.Fleet's, which take them for many bases at
+        once as arrays: the body's nu (7) and acceleration (2), the wheel angles q, the ESC
+        integrators z and torques u (float arrays, kept as given), and (if given; else the
+        pose has been integrated already) the true pose (x, y, yaw) as those steps'
+        Odometry.integrate left it.
+        """
         body = self.body
-        body.nu[:] = tuple(nu)
-        body.accel[:] = accel
-        self.qd = body.nu[3:].copy()
-        self.q = self.q + self.h * np.array(wheel_sums)
-        self.z, self.u = np.array(z, dtype=float), np.array(u, dtype=float)
+        body.nu, body.accel = nu, accel
+        self.qd = nu[3:].copy()
+        self.q, self.z, self.u = q, z, u
+        if pose is not None:
+            self.pose.x, self.pose.y, self.pose.yaw = pose
         self.steps += done
 
     def _move_to(self, q_next):
