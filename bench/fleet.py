@@ -26,7 +26,7 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import Twist  # noqa: E402
 from mecanum_base.demo import PATH  # noqa: E402
-from mecanum_base.fleet import Fleet  # noqa: E402
+from mecanum_base.fleet import Fleet, MIN_BATCH  # noqa: E402
 from mecanum_base.harness import Collector, NodeProcess, TestNode, wait_until  # noqa: E402
 from mecanum_base.kinematics import MecanumKinematics  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
@@ -52,16 +52,19 @@ def names(n):
     return ['robot%d' % i for i in range(1, n + 1)]
 
 
-def physics(n, seconds):
+def physics(n, seconds, arrays=True):
     """
     Physics steps per robot per wall second of a Fleet of n on the demo path.
 
     The whole path each time (its spin-ups, where contacts slide and ESCs saturate, take the
     slow general path: a part of it only would weigh them wrongly), again until `seconds`.
+    arrays: the bases' fast paths stepped together as arrays (as mecanum_sim does), else
+    each base on its own (the baseline).
     """
     steps, spent = 0, 0.0
     while spent < seconds:
-        fleet = Fleet([dict(CONTACT) for _ in range(n)])
+        fleet = Fleet([dict(CONTACT) for _ in range(n)],
+                      **({} if arrays else {'min_batch': n + 1}))
         start = time.perf_counter()
         for _, duration, twist in PATH:
             w = KIN.inverse(*twist)
@@ -223,18 +226,43 @@ def main():
     ap.add_argument('--sizes', default=','.join(map(str, FLEET_SIZES)),
                     help='fleet sizes of the physics and node measurements')
     ap.add_argument('--out', default=os.path.join(REPO, 'bench', 'results_fleet.md'))
+    ap.add_argument('--physics-only', action='store_true',
+                    help='run the physics part only; replace it in --out, keep the rest')
     args = ap.parse_args()
     sizes = [int(x) for x in args.sizes.split(',')]
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     load0 = os.getloadavg()
     # Rounds, the sizes interleaved, the best of each: the machine is shared.
-    rates = {}
+    rates, alone = {}, {}
     for _ in range(ROUNDS):
         for n in sizes:
             rates[n] = max(rates.get(n, 0.0), physics(n, args.seconds / ROUNDS))
+            alone[n] = max(alone.get(n, 0.0), physics(n, args.seconds / ROUNDS, False))
     for n, rate in rates.items():
-        print('physics, %d bases: %.0f steps per robot per second (%.0fx real time)'
-              % (n, rate, rate / 1e3), flush=True)
+        print('physics, %d bases: %.0f steps per robot per second (%.0fx real time; one by '
+              'one %.0fx)' % (n, rate, rate / 1e3, alone[n] / 1e3), flush=True)
+    cmd = 'bash bench/run fleet.py' + (' --seconds %g' % args.seconds
+                                       if args.seconds != 3.0 else '')
+    physics_part = [
+        'Physics alone (fleet.Fleet, no ROS): N bases, roller_contact (mu 0.8), 1 kHz, '
+        'feedback 100 Hz, each on the whole demo path (spin-ups included); the best of %d '
+        'interleaved rounds. The bases in a fast path step together as arrays (as '
+        'mecanum_sim steps them), against the same bases stepped one by one, same run '
+        '(fewer than %d in a mode step one by one anyway):' % (ROUNDS, MIN_BATCH),
+        '',
+        '| bases | physics steps per robot per second | x real time, each | robot-seconds '
+        'per second, all bases | one by one: x real time, each | arrays vs one by one |',
+        '|---|---|---|---|---|---|',
+    ] + ['| %d | %.0f | %.1f | %.0f | %.1f | %.2f |' % (
+        n, rates[n], rates[n] / 1e3, n * rates[n] / 1e3, alone[n] / 1e3,
+        rates[n] / alone[n]) for n in sizes] + [
+        '',
+        'The cost per robot is the inverse of the robot-seconds per second: one by one it '
+        'stays that of one base; as arrays it falls as the fleet grows.',
+        '']
+    if args.physics_only:
+        _replace_physics(args.out, physics_part, cmd, load0, os.getloadavg())
+        return
     rclpy.init()
     test = TestNode('bench_fleet')
     test.node.create_subscription(DiagnosticArray, '/diagnostics', DIAGNOSTICS, 1000)
@@ -262,19 +290,7 @@ def main():
         rclpy.try_shutdown()
     load1 = os.getloadavg()
     largest = max([n for n, r in stacks if kept_up(r)], default=0)
-    cmd = 'bash bench/run fleet.py' + (' --seconds %g' % args.seconds
-                                       if args.seconds != 3.0 else '')
-    lines = header('A fleet in one mecanum_sim', cmd) + [
-        '',
-        'Physics alone (fleet.Fleet, no ROS): N bases, roller_contact (mu 0.8), 1 kHz, '
-        'feedback 100 Hz, each on the whole demo path (spin-ups included); the best of %d '
-        'interleaved rounds:' % ROUNDS,
-        '',
-        '| bases | physics steps per robot per second | x real time, each | vs 1 base |',
-        '|---|---|---|---|',
-    ] + ['| %d | %.0f | %.1f | %.2f |' % (n, rates[n], rates[n] / 1e3, rates[n] / rates[1])
-         for n in sizes] + [
-        '',
+    lines = header('A fleet in one mecanum_sim', cmd) + [''] + physics_part + [
         'The node, as fast as it can (publish_clock, real_time_factor 0), roller_contact, '
         '1 kHz, feedback 100 Hz, every base driving (measured from %g s of simulated time '
         'on, past the spin-up): its real-time factor from its own /diagnostics (sim_time '
@@ -317,6 +333,18 @@ def main():
     with open(args.out, 'w') as f:
         f.write('\n'.join(lines) + '\n')
     print('wrote', args.out)
+
+
+def _replace_physics(path, part, cmd, load0, load1):
+    """Put a new physics part into the results file, the node and stack parts kept."""
+    with open(path) as f:
+        text = f.read()
+    start, end = text.index('Physics alone'), text.index('The node, as fast')
+    note = ('(This part rerun alone, `%s --physics-only`, load average %.1f at its start, '
+            '%.1f at its end over 1 min.)' % (cmd, load0[0], load1[0]))
+    with open(path, 'w') as f:
+        f.write(text[:start] + '\n'.join(part[:-1] + ['', note, '']) + '\n' + text[end:])
+    print('wrote the physics part into', path)
 
 
 if __name__ == '__main__':

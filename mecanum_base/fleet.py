@@ -5,11 +5,26 @@ Frames: each base's own, as SimulatedBase's (its true pose on the floor, where i
 `initial_pose` puts it at the start). Row i of every array the fleet gives is base i (the
 robot axis): feedback as (N, 4) arrays in wheel order, poses and twists as (N, 3).
 
+The bases do not collide or touch each other: each rolls on the same flat floor as if it
+were alone. Each SimulatedBase keeps its own state; every feedback period the fleet steps
+the bases whose body model (rigid_body, roller_contact) is on a fast path together, as
+arrays over the robot axis: at the start of the period it gathers their states into
+arrays, steps them all at once with numpy's elementwise operations, in the scalar code's
+order (SimulatedBase._rolling_steps and _fixed_steps, Odometry.integrate), and hands each
+its state back at the end. A base whose step fails a fast-path check (an ESC would
+saturate, a contact slide, a roller start or stop rolling) takes that step on its own
+general path and the rest of the period on its own; it rejoins at the next period if its
+mode allows. Every base so gets bit for bit what it would alone (tested), and the physics
+cost per base falls as N grows (bench/fleet.py). The paper model's bases, and any mode
+fewer than MIN_BATCH bases are in, step one by one.
+
 One base is the N = 1 case: a Fleet of one steps and reports exactly what its one
 SimulatedBase does, bit for bit (mecanum_sim always runs a Fleet). The bases share the
 clock, so `physics_rate` and `feedback_rate` are the fleet's (SHARED); every other model
-parameter may be each base's own. The bases do not touch each other: each rolls on the same
-flat floor as if it were alone (no collisions between bases).
+parameter may be each base's own.
+
+np.sin and np.cos give math.sin's and math.cos's floats on this machine (the equality
+tests hold the arrays to it).
 """
 
 from collections import namedtuple
@@ -32,10 +47,15 @@ Feedback.__doc__ = """What every base's encoders report, (N, 4) each: rad, rad/s
 class Fleet:
     """N SimulatedBase on one clock; parameters of each as SimulatedBase's, by name."""
 
-    def __init__(self, robots):
-        """robots: one {parameter: value} per base (defaults from the schema)."""
+    def __init__(self, robots, min_batch=MIN_BATCH):
+        """
+        robots: one {parameter: value} per base (defaults from the schema).
+
+        min_batch: the fewest bases in one mode that step together as arrays.
+        """
         if not robots:
             raise ValueError('a fleet of no bases')
+        self.min_batch = min_batch
         self.bases = [SimulatedBase(**p) for p in robots]
         self._check_shared()
         self._table, self._table_key = None, ()
@@ -107,7 +127,7 @@ class Fleet:
 
         One base: its own advance. More: the bodies in the rolling mode step together as
         arrays (`_Rolling`), those in the fixed mode too (`_Fixed`), when at least
-        MIN_BATCH are; every other base on its own.
+        min_batch are; every other base on its own.
         """
         if len(self.bases) == 1:
             self.bases[0].advance()
@@ -130,14 +150,14 @@ class Fleet:
                 base.advance()
         for mode, batch in (('rolling', _Rolling), ('fixed', _Fixed)):
             picks, members = batches[mode]
-            if len(members) >= MIN_BATCH:
+            if len(members) >= self.min_batch:
                 batch(table, picks, members).run(self.period_steps)
             else:
                 for base in members:
                     base.advance()
 
     def _fast_table(self):
-        """The bases' constants of the fast paths, rebuilt when a model was."""
+        """Return the bases' constants of the fast paths, rebuilt when a model was."""
         key = [(b.body, b._esc_gains) for b in self.bases]
         if len(key) != len(self._table_key) or any(
                 a[0] is not b[0] or a[1] is not b[1] for a, b in zip(key, self._table_key)):
@@ -182,7 +202,7 @@ class _Batch:
     def __init__(self, table, picks, bases):
         self.bases = bases
         every = len(picks) == len(table['m'])
-        # C order, the robot axis innermost (what the in-order sums need: see _leave)
+        # C order, the robot axis innermost (what _in_order's sums need)
         self.c = {k: np.ascontiguousarray(v[..., picks])
                   if isinstance(v, np.ndarray) and not every else v for k, v in table.items()}
         self.h = table['h']
@@ -204,7 +224,7 @@ class _Batch:
                 self._hand_back(range(len(self.bases)), *self._poses())
 
     def _lifted(self, N, accel):
-        """A wheel that would lift: its base's loads as body.loads gives them."""
+        """Give a base with a wheel that would lift its loads as body.loads does."""
         if N.min() < 0.0:
             for j in np.flatnonzero((N < 0.0).any(axis=0)).tolist():
                 N[:, j] = self.bases[j].body.loads(
@@ -245,9 +265,7 @@ class _Batch:
         return x.tolist(), y.tolist(), yaw[-1].tolist()
 
     def _leave(self, out, n):
-        """
-        Bases `out` fail this step's checks: back to them, the general step, on alone.
-        """
+        """Bases `out` fail this step's checks: back to them, the general step, on alone."""
         for j in out:
             self._send_off(j)
             self.bases[j].step()
@@ -273,7 +291,7 @@ class _Batch:
                 self.bases[j].pose.integrate(float(ux[j]), float(uy[j]), float(th[j]))
 
     def _hand_back(self, columns, x=None, y=None, yaw=None):
-        """The state after the steps taken back to bases[j] for j in columns."""
+        """Hand the state after the steps taken back to bases[j] for j in columns."""
         nu, accel, sums = self._nu_accel_sums()
         q = (self.q + self.h * sums).T.copy()
         nu, accel, z, u = nu.T.copy(), accel.T.copy(), self.Z.T.copy(), self.U.T.copy()
@@ -436,21 +454,46 @@ def _fast_table(bases):
         G, H, M = np.array(f.G), np.array(f.H), np.array(f.M_v_inv)
         axes = np.array(f.axes)
         roller = f.mu is not None
-        cols.append(dict(
-            Gx=G[:, 0], Gy=G[:, 1], Gw=G[:, 2], GHx=np.r_[G[:, 0], H[:, 0]],
-            GHy=np.r_[G[:, 1], H[:, 1]], GHw=np.r_[G[:, 2], H[:, 2]],
-            C=np.hstack([H.T, G.T]), M_v_inv=M, t=np.array(f.wheel_t), k=np.array(f.wheel_k),
-            n0=np.array(f.n0), nx=np.array(f.n_ax), ny=np.array(f.n_ay),
-            d=f.d, iw=f.iw, m=f.m, kp=kp, ki_h=ki_h, tmax=tmax, neg_crr=-f.c_rr,
+        cols.append({
+            'Gx': G[:, 0],
+            'Gy': G[:, 1],
+            'Gw': G[:, 2],
+            'GHx': np.r_[G[:, 0], H[:, 0]],
+            'GHy': np.r_[G[:, 1], H[:, 1]],
+            'GHw': np.r_[G[:, 2], H[:, 2]],
+            'C': np.hstack([H.T, G.T]),
+            'M_v_inv': M,
+            't': np.array(f.wheel_t),
+            'k': np.array(f.wheel_k),
+            'n0': np.array(f.n0),
+            'nx': np.array(f.n_ax),
+            'ny': np.array(f.n_ay),
+            'd': f.d,
+            'iw': f.iw,
+            'm': f.m,
+            'kp': kp,
+            'ki_h': ki_h,
+            'tmax': tmax,
+            'neg_crr': -f.c_rr,
             # the scalar code's checks skipped: a floor / cap every number passes
-            rolling_floor=np.full(4, 0.0 if f.c_rr else -math.inf),
-            cap_h=f.mu * h if roller else 0.0, no_cap=0.0 if roller else math.inf,
-            com=[f.cy, -f.cx, 0.0], transfer=f.transfer,
-            inv_r=np.array(f.inv_r), m_fixed=f.m_fixed, m_fixed_h=f.m_fixed_h,
-            arm=np.array(f.arm_y), track=f.track, sx=axes[:, 0], sy=axes[:, 1],
-            cap_s=f.mu * h if roller else math.inf, cap_t=f.c_rr * h, roller=roller,
+            'rolling_floor': np.full(4, 0.0 if f.c_rr else -math.inf),
+            'cap_h': f.mu * h if roller else 0.0,
+            'no_cap': 0.0 if roller else math.inf,
+            'com': [f.cy, -f.cx, 0.0],
+            'transfer': f.transfer,
+            'inv_r': np.array(f.inv_r),
+            'm_fixed': f.m_fixed,
+            'm_fixed_h': f.m_fixed_h,
+            'arm': np.array(f.arm_y),
+            'track': f.track,
+            'sx': axes[:, 0],
+            'sy': axes[:, 1],
+            'cap_s': f.mu * h if roller else math.inf,
+            'cap_t': f.c_rr * h,
+            'roller': roller,
             # the fixed path's bound along the roller axes needs sy != 0 (else: alone)
-            fixed_batch=not roller or bool(np.all(axes[:, 1] != 0.0))))
+            'fixed_batch': not roller or bool(np.all(axes[:, 1] != 0.0)),
+        })
     if not cols:
         return {}
     # the robot axis last: (..., B)

@@ -16,17 +16,18 @@ import types
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
-from hypothesis import given, settings
+from hypothesis import assume, given, HealthCheck, settings
 from hypothesis import strategies as st
 from mecanum_base import params
 from mecanum_base.clock_watch import ClockWatch
 from mecanum_base.demo import PATH
-from mecanum_base.fleet import Fleet, PER_ROBOT, SHARED
+from mecanum_base.fleet import (_Batch, _Fixed, _in_order, _Rolling, Fleet, MIN_BATCH,
+                                PER_ROBOT, SHARED)
 from mecanum_base.harness import CONFIG, diagnostics, LIB_DIR, SHARE_DIR, wait_until
 from mecanum_base.kinematics import MecanumKinematics
 from mecanum_base.launch_plan import fleet_plan, robot_names, Start
 from mecanum_base.odometry import yaw_of_quaternion
-from mecanum_base.params import BY_NAME
+from mecanum_base.params import BY_NAME, combination_refusals, SIM
 from mecanum_base.ros_common import stamp_to_sec
 from mecanum_base.simulated_base import SimulatedBase
 from nav_msgs.msg import Odometry
@@ -36,6 +37,7 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from test_contact import _ANGLE, _COM, _SCALES, _schema_float
 
 D = {name: p.default for name, p in BY_NAME.items()}
 KIN = MecanumKinematics(D['wheel_radius'], D['half_track_width'], D['half_wheelbase'])
@@ -56,8 +58,31 @@ def drive(step, periods, setpoint):
             yield step()
 
 
-def run_alone(params):
-    """Feedback of one SimulatedBase along the drive, a row per feedback period."""
+def demo(setpoint, step):
+    """The commands of `drive`: the demo path's first segments."""
+    return drive(step, 100, setpoint)
+
+
+def changing(rng_seed, periods=300):
+    """
+    Return commands of a new random setpoint every 7 periods, some to rest.
+
+    Hold a while (the fast paths), then jump (spin-ups, saturation, slides).
+    """
+    def commands(setpoint, step):
+        rng = np.random.default_rng(rng_seed)
+        w = np.zeros(4)
+        for k in range(periods):
+            if k % 7 == 0:
+                w = KIN.inverse(*rng.uniform([-0.5, -0.5, -1.5], [0.5, 0.5, 1.5]))
+                w = w * (1.0 if rng.random() < 0.7 else 0.0)
+            setpoint(w)
+            yield step()
+    return commands
+
+
+def run_alone(params, commands=demo):
+    """Feedback of one SimulatedBase along the commands, a row per feedback period."""
     base = SimulatedBase(**params)
 
     def step():
@@ -65,12 +90,12 @@ def run_alone(params):
         q, qd, u = base.feedback()
         return np.concatenate([q, qd, u, (base.pose.x, base.pose.y, base.pose.yaw),
                                base.twist])
-    return np.array(list(drive(step, 100, base.set_setpoint)))
+    return np.array(list(commands(base.set_setpoint, step)))
 
 
-def run_fleet(robots):
+def run_fleet(robots, commands=demo, **options):
     """Give the same for every base of a Fleet, stepped together: (periods, N, 18)."""
-    fleet = Fleet(robots)
+    fleet = Fleet(robots, **options)
 
     def setpoint(w):
         for i in range(len(fleet)):
@@ -81,7 +106,7 @@ def run_fleet(robots):
         fb = fleet.feedback()
         return np.hstack([fb.positions, fb.velocities, fb.efforts, fleet.poses(),
                           fleet.twists()])
-    return np.array(list(drive(step, 100, setpoint)))
+    return np.array(list(commands(setpoint, step)))
 
 
 def test_a_fleet_of_one_is_the_base_alone_bit_for_bit():
@@ -99,6 +124,100 @@ def test_each_base_of_a_fleet_moves_as_if_alone():
     # and they did differ: the per-base values were each base's own
     assert not np.array_equal(fleet[:, 0], fleet[:, 1])
     assert fleet[0, 1, 12:15] == pytest.approx([2.0, -1.0, 0.5], abs=0.01)  # initial_pose
+
+
+# Bases that differ in every way the arrays carry: models, loads with and without transfer,
+# sliding (mu 0.3), saturating ESCs (a small torque limit), rolling resistance or none,
+# rollers off 45 degrees, radii, poses, gains, encoder ticks and noise.
+MANY = ROBOT_PARAMS + [
+    {'dynamics_model': 'roller_contact'},
+    {'dynamics_model': 'roller_contact', 'center_of_mass': [0.01, -0.02, 0.0]},
+    {'dynamics_model': 'roller_contact', 'max_wheel_torque': 0.3, 'esc_ki': 8.0},
+    {'dynamics_model': 'roller_contact', 'actual_roller_angle': [44.0, 45.0, 47.0, 45.0],
+     'encoder_ticks_per_rev': 1024, 'feedback_noise_std': 0.02, 'noise_seed': 3},
+    {'dynamics_model': 'roller_contact', 'rolling_resistance': 0.0, 'mass': 8.0},
+    {'dynamics_model': 'rigid_body'},
+    {'dynamics_model': 'rigid_body', 'rolling_resistance': 0.0, 'initial_pose': [0, 0, 3.0]},
+    {'dynamics_model': 'rigid_body', 'center_of_mass': [0.03, 0.01, 0.05],
+     'actual_wheel_radius_scale': [1.0, 1.01, 1.0, 0.99]},
+    {'dynamics_model': 'paper', 'max_wheel_torque': 0.3},
+]
+
+
+@pytest.mark.parametrize('min_batch', [1, 2, MIN_BATCH])
+def test_bases_stepped_as_arrays_are_each_base_alone_bit_for_bit(min_batch):
+    """The batched fast paths (any batch size) give exactly each base's own run."""
+    fleet = run_fleet(MANY, min_batch=min_batch)
+    for i, values in enumerate(MANY):
+        assert np.array_equal(fleet[:, i], run_alone(values)), values   # ==, every bit
+    fleet = run_fleet(MANY, changing(5), min_batch=min_batch)
+    for i, values in enumerate(MANY):
+        assert np.array_equal(fleet[:, i], run_alone(values, changing(5))), values
+
+
+def test_the_arrays_did_the_stepping():
+    """The fast paths of a fleet this size run as arrays, and bases leave them and rejoin."""
+    counts = {'rolling': 0, 'fixed': 0, 'left': 0}
+    originals = {cls: cls._step for cls in (_Rolling, _Fixed)}
+    leave = _Batch._leave
+
+    def counting(cls, mode):
+        def step(self, n):
+            counts[mode] += len(self.bases)
+            originals[cls](self, n)
+        return step
+
+    def leaving(self, out, n):
+        counts['left'] += len(out)
+        leave(self, out, n)
+    try:
+        _Rolling._step, _Fixed._step = counting(_Rolling, 'rolling'), counting(_Fixed, 'fixed')
+        _Batch._leave = leaving
+        path = run_fleet(MANY, min_batch=2)
+        run_fleet(MANY, changing(5), min_batch=2)
+    finally:
+        _Rolling._step, _Fixed._step = originals[_Rolling], originals[_Fixed]
+        _Batch._leave = leave
+    steps = (len(path) + 300) * 10 * len(MANY)
+    assert counts['rolling'] > 0.3 * steps and counts['fixed'] > 0.05 * steps, counts
+    assert counts['left'] > 100, counts
+
+
+def test_sums_in_order_are_the_scalar_sums():
+    rng = np.random.default_rng(1)
+    for robots in (1, 2, 3, 8, 50):
+        for shape, axis in (((3, 8, robots), 1), ((4, robots), 0)):
+            a = rng.standard_normal(shape) * 10.0 ** rng.integers(-8, 8, shape)
+            in_order = np.take(a, 0, axis=axis) + np.take(a, 1, axis=axis)
+            for k in range(2, shape[axis]):
+                in_order = in_order + np.take(a, k, axis=axis)
+            assert np.array_equal(_in_order(a, axis), in_order)
+
+
+_PER_BASE = st.fixed_dictionaries({
+    'dynamics_model': st.sampled_from(['paper', 'rigid_body', 'roller_contact']),
+    **{n: _schema_float(n) for n in ('mass', 'inertia_z', 'wheel_inertia', 'viscous_friction',
+                                     'friction_coefficient', 'max_wheel_torque', 'esc_kp',
+                                     'esc_ki')},
+    'rolling_resistance': st.sampled_from([0.0, 0.01, 1.0]) | st.floats(0.0, 1.0),
+    'center_of_mass': _COM, 'actual_wheel_radius_scale': _SCALES,
+    'actual_roller_angle': _ANGLE,
+    'initial_pose': st.lists(st.floats(-5.0, 5.0), min_size=3, max_size=3)})
+
+
+@settings(max_examples=25, deadline=None,
+          suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
+@given(st.lists(_PER_BASE, min_size=2, max_size=4), st.sampled_from([250.0, 1000.0, 4000.0]),
+       st.integers(0, 2 ** 31))
+def test_batched_bases_equal_the_bases_alone_over_the_schema(robots, rate, seed):
+    robots = [dict(r, physics_rate=rate) for r in robots]
+    for r in robots:
+        if r['dynamics_model'] == 'paper':
+            r['actual_roller_angle'] = [45.0]
+        assume(not combination_refusals(dict(D, **r), SIM))
+    fleet = run_fleet(robots, changing(seed, periods=40), min_batch=1)
+    for i, values in enumerate(robots):
+        assert np.array_equal(fleet[:, i], run_alone(values, changing(seed, periods=40)))
 
 
 def test_a_set_that_changes_nothing_rebuilds_nothing():
