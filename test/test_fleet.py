@@ -60,7 +60,7 @@ def drive(step, periods, setpoint):
 
 
 def demo(setpoint, step):
-    """The commands of `drive`: the demo path's first segments."""
+    """Give the commands of `drive`: the demo path's first segments."""
     return drive(step, 100, setpoint)
 
 
