@@ -206,9 +206,9 @@ class _Batch:
         self.c = {k: np.ascontiguousarray(v[..., picks])
                   if isinstance(v, np.ndarray) and not every else v for k, v in table.items()}
         self.h = table['h']
-        self.S = np.array([b.setpoint for b in bases]).T
-        self.Z = np.array([b.z for b in bases]).T
-        self.q = np.array([b.q for b in bases]).T
+        self.S = _columns([b.setpoint for b in bases])
+        self.Z = _columns([b.z for b in bases])
+        self.q = _columns([b.q for b in bases])
         self.pose = [b.pose for b in bases]
         self.SW = np.zeros_like(self.Z)
         self.U = self.W = self.N = None
@@ -309,9 +309,9 @@ class _Rolling(_Batch):
 
     def __init__(self, table, picks, bases):
         super().__init__(table, picks, bases)
-        self.V = np.array([b.body.nu[:3] for b in bases]).T           # vx, vy, wz
-        self.A = np.array([b.body.accel for b in bases]).T            # ax, ay
-        self.o = np.array([b.body.rolling_sign for b in bases]).T
+        self.V = _columns([b.body.nu[:3] for b in bases])           # vx, vy, wz
+        self.A = _columns([b.body.accel for b in bases])            # ax, ay
+        self.o = _columns([b.body.rolling_sign for b in bases])
         c, (vx, vy, wz) = self.c, self.V
         self.N = self._lifted(c['n0'] + c['nx'] * self.A[0] + c['ny'] * self.A[1], self.A)
         self.W = c['Gx'] * vx + c['Gy'] * vy + c['Gw'] * wz          # w = G v
@@ -427,6 +427,11 @@ class _Fixed(_Batch):
         z = np.zeros((2, len(self.vx)))
         return (np.concatenate((self.vx[None], z, self.W)), np.concatenate(
             (self.ax[None], z[:1])), self.SW * self.c['inv_r'])
+
+
+def _columns(rows):
+    """Stack one row per base as the columns of a C-ordered array (the robot axis last)."""
+    return np.ascontiguousarray(np.array(rows).T)
 
 
 def _in_order(a, axis=0):
