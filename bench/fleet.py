@@ -258,7 +258,8 @@ def main():
         rates[n] / alone[n]) for n in sizes] + [
         '',
         'The cost per robot is the inverse of the robot-seconds per second: one by one it '
-        'stays that of one base; as arrays it falls as the fleet grows.',
+        'stays that of one base; as arrays it falls as the fleet grows (fewer than %d bases '
+        'step one by one both ways: their difference is the noise of the machine).' % MIN_BATCH,
         '']
     if args.physics_only:
         _replace_physics(args.out, physics_part, cmd, load0, os.getloadavg())
