@@ -184,6 +184,26 @@ def test_the_arrays_did_the_stepping():
     assert counts['left'] > 100, counts
 
 
+def test_bases_whose_wheels_lift_step_as_arrays_bit_for_bit():
+    """A high centre of mass, strong ESCs: loads that would go negative, shared out again."""
+    robots = [{'dynamics_model': model, 'center_of_mass': [0.0, 0.0, hc], 'esc_kp': 2.0,
+               'max_wheel_torque': 20.0, 'friction_coefficient': 3.0}
+              for model in ('roller_contact', 'rigid_body') for hc in (0.6, 1.0)]
+    lifted, original = [0], _Batch._lifted
+
+    def counting(self, N, accel):
+        lifted[0] += bool(N.min() < 0.0)
+        return original(self, N, accel)
+    try:
+        _Batch._lifted = counting
+        fleet = run_fleet(robots, changing(3, 150), min_batch=2)
+    finally:
+        _Batch._lifted = original
+    assert lifted[0] > 10
+    for i, values in enumerate(robots):
+        assert np.array_equal(fleet[:, i], run_alone(values, changing(3, 150))), values
+
+
 def test_sums_in_order_are_the_scalar_sums():
     rng = np.random.default_rng(1)
     for robots in (1, 2, 3, 8, 50):
