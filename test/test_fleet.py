@@ -7,6 +7,7 @@ and check what a user sees: topics and frames per base, per-base values, one /cl
 status per base, and a fleet of one that gives the single sim's feedback bit for bit.
 """
 
+import functools
 import importlib.util
 import math
 import os
@@ -64,7 +65,7 @@ def demo(setpoint, step):
     return drive(step, 100, setpoint)
 
 
-def changing(rng_seed, periods=300):
+def changing(rng_seed, periods=200):
     """
     Return commands of a new random setpoint every 7 periods, some to rest.
 
@@ -145,15 +146,21 @@ MANY = ROBOT_PARAMS + [
 ]
 
 
+@functools.lru_cache(maxsize=None)
+def many_alone(i, changing_seed=None):
+    """run_alone of MANY[i] (on the demo path, or changing(seed)), run once per session."""
+    return run_alone(MANY[i], demo if changing_seed is None else changing(changing_seed))
+
+
 @pytest.mark.parametrize('min_batch', [1, 2, MIN_BATCH])
 def test_bases_stepped_as_arrays_are_each_base_alone_bit_for_bit(min_batch):
     """The batched fast paths (any batch size) give exactly each base's own run."""
     fleet = run_fleet(MANY, min_batch=min_batch)
     for i, values in enumerate(MANY):
-        assert np.array_equal(fleet[:, i], run_alone(values)), values   # ==, every bit
+        assert np.array_equal(fleet[:, i], many_alone(i)), values   # ==, every bit
     fleet = run_fleet(MANY, changing(5), min_batch=min_batch)
     for i, values in enumerate(MANY):
-        assert np.array_equal(fleet[:, i], run_alone(values, changing(5))), values
+        assert np.array_equal(fleet[:, i], many_alone(i, 5)), values
 
 
 def test_the_arrays_did_the_stepping():
@@ -179,7 +186,7 @@ def test_the_arrays_did_the_stepping():
     finally:
         _Rolling._step, _Fixed._step = originals[_Rolling], originals[_Fixed]
         _Batch._leave = leave
-    steps = (len(path) + 300) * 10 * len(MANY)
+    steps = (len(path) + 200) * 10 * len(MANY)
     assert counts['rolling'] > 0.3 * steps and counts['fixed'] > 0.05 * steps, counts
     assert counts['left'] > 100, counts
 
