@@ -71,6 +71,7 @@ class NodeProcess:
             args += _param_arg(name, value)
         args += list(extra_args)
         self.args = args
+        self._interrupted = False
         self.proc = subprocess.Popen(args, stdout=self.log, stderr=subprocess.STDOUT,
                                      env=ros_env(), stdin=subprocess.DEVNULL)
 
@@ -88,10 +89,16 @@ class NodeProcess:
         """Whether the process still runs."""
         return self.proc.poll() is None
 
+    def interrupt(self):
+        """SIGINT, as Ctrl-C, once; stop() then waits for the end."""
+        if self.proc.poll() is None and not self._interrupted:
+            self.proc.send_signal(signal.SIGINT)
+            self._interrupted = True
+
     def stop(self, timeout=10.0):
         """SIGINT, as Ctrl-C; SIGKILL if it does not end in time. Returns the exit code."""
         if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
+            self.interrupt()
             try:
                 self.proc.wait(timeout)
             except subprocess.TimeoutExpired:

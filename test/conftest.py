@@ -53,6 +53,9 @@ def launch():
         return proc
 
     yield start
+    for proc in started:  # all at once, so that the stops overlap (a driver waits up to 1 s
+        # for its readers to acknowledge its zero command on exit)
+        proc.interrupt()
     for proc in started:
         proc.stop()
 

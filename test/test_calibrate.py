@@ -153,10 +153,18 @@ needs_sim = pytest.mark.skipif(
     reason='the sim has no actual_wheel_radius_scale / dynamics_model rigid_body yet')
 
 
+# The demo's path is only driven and compared (no fit on it): at twice the pace.
+PATH_RTF = 2 * RTF
+
+
 def _demo_path_error(launch, test_node, ns, driver_args=(), sim_params=SIM):
     """Drive the demo's path on a fresh sim and driver; final odometry error, m."""
-    sim = launch('mecanum_sim', namespace=ns, params=sim_params)
-    driver = launch('mecanum_driver', namespace=ns, params=DRIVER, extra_args=driver_args)
+    sim = launch('mecanum_sim', namespace=ns, params=dict(
+        sim_params, real_time_factor=PATH_RTF,
+        command_timeout=PATH_RTF * D['command_timeout']))
+    driver = launch('mecanum_driver', namespace=ns, extra_args=driver_args, params=dict(
+        DRIVER, cmd_vel_timeout=PATH_RTF * D['cmd_vel_timeout'],
+        feedback_timeout=PATH_RTF * D['feedback_timeout']))
     odom = test_node.collect(Odometry, ns + '/odom', depth=10000)
     truth = test_node.collect(Odometry, ns + '/ground_truth', depth=10000)
     pub = test_node.publisher(Twist, ns + '/cmd_vel')
