@@ -467,8 +467,10 @@ def test_the_fleet_comes_up_as_the_launch_file_starts_it(launch, test_node, name
     assert (moved.header.frame_id, moved.child_frame_id) == ('robot2/odom', 'robot2/base_link')
     gt = truth.wait_for(lambda m: m.pose.pose.position.y > 0.01)
     assert gt is not None and gt.header.frame_id == 'robot2/odom'
-    still = odom['robot1'].last
-    assert still is not None and abs(still.pose.pose.position.y) < 1e-6, logs
+    # robot1's odometry of then (or later): it has not moved, then or before
+    assert odom['robot1'].wait_for(lambda m: stamp_to_sec(m.header.stamp) >= stamp_to_sec(
+        moved.header.stamp)) is not None, logs
+    assert all(abs(m.pose.pose.position.y) < 1e-6 for m in list(odom['robot1'].messages)), logs
     assert test_node.node.count_publishers('/clock') == 1
     for name, rotation_scale in (('robot1', 1.0), ('robot2', 0.95)):
         got = test_node.get_parameters('%s/%s/mecanum_driver' % (namespace, name),
