@@ -343,7 +343,7 @@ class _Rolling(_Batch):
         r[:2] += c['m'] * dr
         dv = _in_order(c['M_v_inv'] * r, axis=1)
         nv = V + dv
-        wr = c['GHx'] * nv[0] + c['GHy'] * nv[1] + c['GHw'] * nv[2]  # w+ = G v+, rho+ = H v+
+        wr = _in_order(c['GH'] * nv[:, None], axis=0)   # w+ = G v+, rho+ = H v+, in order
         wn = wr[:4]
         ok &= wr[4:] * self.o > c['rolling_floor']     # a roller would stop rolling
         # a contact would slide: Lambda_i = k_i (Iw (w_i - w+_i) + h (u_i - d w+_i + t_i f_i))
@@ -463,9 +463,7 @@ def _fast_table(bases):
             'Gx': G[:, 0],
             'Gy': G[:, 1],
             'Gw': G[:, 2],
-            'GHx': np.r_[G[:, 0], H[:, 0]],
-            'GHy': np.r_[G[:, 1], H[:, 1]],
-            'GHw': np.r_[G[:, 2], H[:, 2]],
+            'GH': np.vstack([G, H]).T,
             'C': np.hstack([H.T, G.T]),
             'M_v_inv': M,
             't': np.array(f.wheel_t),
