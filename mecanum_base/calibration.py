@@ -132,9 +132,13 @@ def integrate(kinematics, dq):
 
 def interpolate_poses(t_ns, ref_t_ns, ref_poses):
     """
-    Interpolate the reference at times t_ns (linear; yaw unwrapped); which lie in its span.
+    Interpolate the reference at times t_ns (linear; yaw unwrapped); which are usable.
 
     Times are integer ns; a stamp that equals a reference stamp gets that pose exactly.
+    Usable: inside the reference's span and not inside a gap of it (lost messages: an
+    interval over GAP_FACTOR times its median one), where a straight line between the poses
+    either side would stand for a motion that may have turned (the wheel samples there are
+    left out, so the windows do not span the gap).
     """
     ref_t = np.asarray(ref_t_ns, dtype=np.int64)
     ref = np.asarray(ref_poses, dtype=float).reshape(-1, 3).copy()
@@ -145,6 +149,12 @@ def interpolate_poses(t_ns, ref_t_ns, ref_poses):
     ref[:, 2] = np.unwrap(ref[:, 2])
     t = np.asarray(t_ns, dtype=np.int64)
     inside = (t >= ref_t[0]) & (t <= ref_t[-1])
+    if len(ref_t) > 2:
+        after = np.clip(np.searchsorted(ref_t, t), 1, len(ref_t) - 1)  # ref_t[after] >= t
+        span = ref_t[after] - ref_t[after - 1]
+        exact = ref_t[after - 1] == t
+        exact |= ref_t[after] == t
+        inside &= exact | (span <= GAP_FACTOR * float(np.median(np.diff(ref_t))))
     base = ref_t[0]  # interpolate in ns since the first reference: exact in float64
     x = (t - base).astype(float)
     xp = (ref_t - base).astype(float)

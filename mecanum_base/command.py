@@ -11,7 +11,9 @@ Per update: the command timeout, the body limits (limits.TwistLimiter), the inve
 kinematics (paper eq. 4-7, kinematics.MecanumKinematics) and desaturation
 (kinematics.desaturate). A final finiteness guard: what comes out is always four finite
 numbers. The path also schedules the stream: `tick(now_ns)` (the stream timer's) and
-`timeout(now_ns)` (the deadline timer's) say whether a wheel command is due.
+`timeout(now_ns)` (the deadline timer's) say whether a wheel command is due; on a clock
+that moves in steps (use_sim_time: /clock) `poll(now_ns)` at each step says both, as the
+two timers would.
 
 What the wheels were commanded comes back as a `Commanded` (wheels and twist): the node
 publishes the wheels and, in open loop, hands the twist on to the odometry
@@ -56,6 +58,7 @@ class CommandPath:
         self.last_cmd_ns = None   # the time of the last good cmd_vel
         self.last_update_ns = None  # the time of the last wheel command
         self._off_stream = False  # whether that was sent outside the stream (not by tick)
+        self._due_ns = None       # poll's next stream tick (None: at the first poll)
         self.saturations = 0      # commands scaled down to max_wheel_speed
         self.not_finite = 0       # wheel commands the final guard replaced by zeros
         self.configure(kinematics, limiter, max_wheel_speed, cmd_vel_timeout_ns,
@@ -133,6 +136,35 @@ class CommandPath:
         if deadline is not None and deadline <= now_ns and (last is None or last < deadline):
             return self.update(now_ns)
         return None
+
+    def defer_tick(self, now_ns):
+        """Move poll's next stream tick to a period after now_ns (a command went out then)."""
+        self._due_ns = now_ns + self.command_period_ns
+
+    def poll(self, now_ns):
+        """
+        Say at one step of a stepped clock (now_ns) what the stream and deadline timers would.
+
+        The timeout's zero if the deadline passed since the last command; else a stream tick
+        if one is due: at the first poll, on the stream's grid of periods (a period after
+        the last `defer_tick`, then every period; a clock step over several periods gives
+        one tick, the grid kept, as a timer of that clock), or when the clock went back
+        (the command's age is unknown: zero). Else None. A poll again at the same time gives
+        nothing more, so the caller may poll at every step of the clock it hears.
+        """
+        period, due, last = self.command_period_ns, self._due_ns, self.last_update_ns
+        zero = self.timeout(now_ns)
+        if due is None or (last is not None and now_ns < last):
+            self._due_ns = now_ns + period
+        elif now_ns >= due:
+            self._due_ns = due + ((now_ns - due) // period + 1) * period
+        else:
+            return zero
+        if zero is not None:
+            return zero
+        out = self.update(now_ns)
+        self._off_stream = False
+        return out
 
     @property
     def moving(self):

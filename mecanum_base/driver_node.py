@@ -10,6 +10,8 @@ from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
@@ -54,7 +56,13 @@ class MecanumDriver(Node):
         self._clock_stopped = False    # as the watchdog last found it
         # The steady clock: the watchdog on the ROS clock, and the status, run on it.
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        # On sim time the ROS clock moves only at each /clock: the stream and the timeout are
+        # polled there (CommandPath.poll), with no timer of the ROS clock (see ros_runtime).
+        self.clock_stepped = bool(self.get_parameter('use_sim_time').value)
         self._configure(declare_schema(self, DRIVER, self._configure))
+        if self.clock_stepped:
+            self.create_subscription(ClockMsg, '/clock', self._on_clock, QoSProfile(
+                depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))  # as rclpy's TimeSource
 
         stamped = self.p['use_stamped_cmd_vel']
         self.create_subscription(TwistStamped if stamped else Twist, 'cmd_vel',
@@ -109,13 +117,15 @@ class MecanumDriver(Node):
             t = TransformStamped(child_frame_id=odom.child_frame_id)
             t.header.frame_id = odom.header.frame_id
             self._tf_msg = TFMessage(transforms=[t])
-        if self.command_timer is None:
+        if self.clock_stepped:
+            pass  # polled at each /clock
+        elif self.command_timer is None:
             self.command_timer = self.create_timer(period_ns * 1e-9, self._on_command_timer)
         elif self.command_timer.timer_period_ns != period_ns:
             # changed in place: the tick already due still comes (a timer re-created at
             # every change of a storm of sets would never fire)
             self.command_timer.timer_period_ns = period_ns
-        if p['cmd_vel_timeout'] != old.get('cmd_vel_timeout'):
+        if p['cmd_vel_timeout'] != old.get('cmd_vel_timeout') and not self.clock_stepped:
             self._arm_deadline()
 
     # Commands --------------------------------------------------------------------------
@@ -143,9 +153,18 @@ class MecanumDriver(Node):
         self._hand_on(self.command.update(now_ns))
         # The stream's next tick a period after this: commands that come at command_rate or
         # faster are the stream themselves, with no tick (and no CPU) in between.
+        if self.clock_stepped:
+            self.command.defer_tick(now_ns)
+            return
         self.command_timer.reset()
         if self.deadline_timer is None:
             self._arm_deadline()
+
+    def _on_clock(self, msg):
+        # The later of this /clock and the node clock: rclpy's own /clock subscription, which
+        # moves the node clock (cmd_vel is timed on it), may run before or after this one.
+        now_ns = max(stamp_ns(msg.clock), self.get_clock().now().nanoseconds)
+        self._hand_on(self.command.poll(now_ns))
 
     def _on_command_timer(self):
         self._hand_on(self.command.tick(self.get_clock().now().nanoseconds))

@@ -9,6 +9,7 @@ import os
 import signal
 
 import rclpy
+from rclpy.clock import ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
@@ -24,12 +25,13 @@ def make_executor(node=None):
     Return the executor the node spins in.
 
     The EventsExecutor unless MECANUM_BASE_EXECUTOR=single (bench/latency.py compares both),
-    this rclpy has none, or the node runs on sim time (use_sim_time): this rclpy's
-    EventsExecutor now and then runs a timer of the ROS clock twice at one step of /clock
-    and then skips its next period, so a stream of wheel commands on sim time would not
-    keep its period.
+    this rclpy has none, or the node runs on sim time (use_sim_time) with a timer of the
+    ROS clock: this rclpy's EventsExecutor now and then runs such a timer twice at one step
+    of /clock and then skips its next period, so a stream of wheel commands on sim time
+    would not keep its period (the driver has none on sim time: it polls at each /clock).
     """
-    sim_time = node is not None and node.get_parameter('use_sim_time').value
+    sim_time = node is not None and node.get_parameter('use_sim_time').value and any(
+        t.clock.clock_type == ClockType.ROS_TIME for t in node.timers)
     if EventsExecutor is None or sim_time or \
             os.environ.get('MECANUM_BASE_EXECUTOR') == 'single':
         return SingleThreadedExecutor()

@@ -234,6 +234,24 @@ def test_windows_do_not_span_gaps_in_the_wheel_data():
                                atol=1e-10)
 
 
+def test_windows_do_not_span_gaps_in_the_reference():
+    """
+    Lost reference poses (a recorder under load): no window spans the gap, the fit holds.
+
+    Interpolated across 1 s of a turning path, the reference would be off by centimetres
+    (a chord for an arc), which the fit would take for wrong factors.
+    """
+    t, q, rt, ref = make_run()
+    keep = np.ones(len(rt), bool)
+    keep[(rt > 11_500_000_000) & (rt < 12_500_000_000)] = False  # across a rotation's start
+    run = Run(t, q, rt[keep], ref[keep])
+    assert run.gaps == 1
+    assert not any(run.t_ns[a] < 12_000_000_000 < run.t_ns[b] for a, b in run.windows)
+    result = fit(run, R, A, B)
+    np.testing.assert_allclose(result.factors, TRUE[0] + [TRUE[1], TRUE[2]], rtol=0,
+                               atol=1e-10)
+
+
 # Slip, and what the kinematics cannot explain -------------------------------------------
 
 def speeds_of(t, q):

@@ -59,6 +59,7 @@ def _run(launch, test_node, ns, sim_params=None, driver_params=None):
     # when a subscription made after its start has been discovered, a second later.
     odom = test_node.collect(Odometry, ns + '/odom', depth=5000)
     truth = test_node.collect(Odometry, ns + '/ground_truth', depth=5000)
+    truth.launched = time.monotonic()
     sim = launch('mecanum_sim', namespace=ns, params=sim_params or {})
     driver = launch('mecanum_driver', namespace=ns, params=driver_params or {})
     pub = test_node.publisher(Twist, ns + '/cmd_vel')
@@ -208,14 +209,17 @@ def test_odometry_with_encoder_quantization_within_its_resolution(
 def test_sim_time_runs_ten_times_faster(launch, test_node, namespace):
     odom, truth, wall, simulated = _run(
         launch, test_node, namespace, sim_params=FAST_SIM, driver_params=FAST)
-    # The sim owns the clock: its time starts at zero.
-    assert stamp_to_sec(truth.messages[0].header.stamp) < 10.0
+    # The sim owns the clock: its time starts at zero, so the first ground_truth heard is
+    # stamped no later than rtf times the wall time since the sim was launched (however
+    # long discovery took), plus a feedback period.
+    rtf = FAST_SIM['real_time_factor']
+    first = stamp_to_sec(truth.messages[0].header.stamp)
+    assert first <= rtf * (truth.times[0] - truth.launched) + 0.01, (first, truth.times[0])
     assert simulated >= sum(d for _, d in PAPER_MOTIONS) + len(PAPER_MOTIONS) * STOP
     # The wall time is about a tenth of the simulated time. Never less: the sim does not run
     # ahead of rtf times the wall clock, so the simulated time measured here exceeds
     # rtf * wall only by the sim's lag behind its pace at the start (under 1 s of sim time,
     # or it re-anchors) and ground_truth's delivery delay then (50 ms of wall is generous):
     # 1.5 sim seconds in all. Not much more, if the machine keeps up (1/5, generously).
-    rtf = FAST_SIM['real_time_factor']
     assert (simulated - 1.5) / rtf <= wall <= 0.2 * simulated, (wall, simulated)
     _check(_errors(odom, truth), logs=odom.logs())

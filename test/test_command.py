@@ -249,6 +249,83 @@ def test_tick_when_the_clock_goes_back():
     assert c.tick(T0 - 1).wheels == [0.0] * 4
 
 
+# On a stepped clock (use_sim_time): poll at each /clock --------------------------------------
+
+def test_poll_ticks_on_the_grid_of_periods():
+    """The first poll ticks; then one tick per period of the clock, none between, none twice."""
+    c = path(timeout_ns=0)
+    assert c.poll(T0) is not None
+    assert c.poll(T0) is None  # the same step heard again
+    assert c.poll(T0 + PERIOD_NS - 1) is None
+    assert c.poll(T0 + PERIOD_NS).t_ns == T0 + PERIOD_NS
+    # a step over several periods: one tick, and the grid kept (a timer of that clock)
+    assert c.poll(T0 + 3 * PERIOD_NS + PERIOD_NS // 2) is not None
+    assert c.poll(T0 + 4 * PERIOD_NS - 1) is None
+    assert c.poll(T0 + 4 * PERIOD_NS) is not None
+
+
+def test_poll_defer_tick_moves_the_grid():
+    """A command sent on arrival: the stream's next tick a period after it."""
+    c = path(timeout_ns=0)
+    c.poll(T0)
+    c.command((0.2, 0.0, 0.0), T0 + 5 * MS)
+    wheels_at(c, T0 + 5 * MS)
+    c.defer_tick(T0 + 5 * MS)
+    assert c.poll(T0 + PERIOD_NS) is None
+    out = c.poll(T0 + 5 * MS + PERIOD_NS)
+    assert out is not None
+    assert_wheels(out.wheels, (0.2, 0.0, 0.0))
+
+
+def test_poll_gives_the_timeouts_zero_at_the_deadline_once():
+    """The deadline between two ticks: its zero at the first step at or past it, once."""
+    c = path(timeout_ns=TIMEOUT_NS + 10 * MS)
+    c.command((0.2, 0.0, 0.0), T0)
+    wheels_at(c, T0)
+    c.defer_tick(T0)
+    t = T0
+    while t + PERIOD_NS < c.deadline_ns():
+        t += PERIOD_NS
+        assert_wheels(c.poll(t).wheels, (0.2, 0.0, 0.0))
+    late = c.deadline_ns()
+    assert c.poll(late - 1) is None
+    out = c.poll(late)
+    assert out.wheels == [0.0] * 4 and not c.moving
+    assert c.poll(late) is None
+    assert c.poll(t + PERIOD_NS).wheels == [0.0] * 4  # the stream's tick on its grid: zero
+
+
+def test_poll_when_the_clock_goes_back():
+    """A clock that went back (a restarted simulation): a tick at once, the age unknown: zero."""
+    c = path()
+    c.command((0.2, 0.0, 0.0), T0)
+    wheels_at(c, T0)
+    c.defer_tick(T0)
+    assert c.poll(T0 - 50 * 10 ** 9).wheels == [0.0] * 4
+    assert c.poll(T0 - 50 * 10 ** 9) is None
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.integers(0, 3 * PERIOD_NS), min_size=1, max_size=60))
+def test_poll_ticks_as_a_timer_of_the_clock(steps):
+    """
+    Tick at the steps that reach a new point of the grid, as a timer of that clock fires.
+
+    Polled at every step of a clock moving forward by any amounts, the stream ticks exactly
+    at the steps that reach a new point of T0 + k period (the first poll's time and every
+    period after it).
+    """
+    c = path(timeout_ns=0)
+    assert c.poll(T0) is not None
+    t, grid_done = T0, 0
+    for dt in steps:
+        t += dt
+        reached = (t - T0) // PERIOD_NS
+        out = c.poll(t)
+        assert (out is not None) == (reached > grid_done), (t, reached, grid_done)
+        grid_done = reached
+
+
 def test_configure_keeps_the_command_and_the_schedule():
     """New parameters apply from the next update; the last command and its time stay."""
     c = path()

@@ -490,6 +490,34 @@ def test_sim_time_stream_and_timeout_follow_the_clock(clocked):
     assert not any(d.wheels.last.data)
 
 
+def test_sim_time_driver_has_no_ros_timer_and_spins_the_events_executor(rclpy_context):
+    """
+    On sim time the driver has no timer of the ROS clock: it spins the EventsExecutor.
+
+    It polls its stream at each /clock, so it gets the EventsExecutor's half CPU per
+    message; a node on sim time with such a timer spins the SingleThreadedExecutor (the
+    EventsExecutor would run it twice at a step of /clock now and then).
+    """
+    from mecanum_base.driver_node import MecanumDriver
+    from mecanum_base.ros_runtime import EventsExecutor, make_executor
+    from rclpy.clock import ClockType
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    if EventsExecutor is None:
+        pytest.skip('this rclpy has no EventsExecutor')
+    d = MecanumDriver(namespace='/executor_%d' % os.getpid(),
+                      parameter_overrides=[Parameter('use_sim_time', value=True)])
+    try:
+        assert not [t for t in d.timers if t.clock.clock_type == ClockType.ROS_TIME]
+        executor = make_executor(d)
+        assert 'EventsExecutor' in type(executor).__name__, type(executor)
+        executor.shutdown()
+        d.create_timer(0.1, lambda: None)  # of the ROS clock
+        assert isinstance(make_executor(d), SingleThreadedExecutor)
+    finally:
+        d.destroy_node()
+
+
 def _tf_at(tf, t_ns, frames, timeout=10.0):
     """Return the first /tf message with the transform frames[0] -> frames[1] at t_ns."""
     sec, nsec = divmod(t_ns, NS_PER_S)
