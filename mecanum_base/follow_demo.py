@@ -77,14 +77,24 @@ def constant_speed_stamps(points, duration, k):
 
 
 def cross_track(points, path):
-    """Distance of each point (m, 2) from the polyline path (n, 2) [m]."""
-    p = np.asarray(points, dtype=float)[:, None, :]
+    """
+    Distance of each point (m, 2) from the polyline path (n, 2) [m].
+
+    In blocks of points, about a million point-segment pairs each: the whole m x n at once
+    (thousands by thousands) is memory, not arithmetic.
+    """
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
     a, b = path[:-1][None], path[1:][None]
     ab = b - a
-    f = np.clip(np.sum((p - a) * ab, axis=2) / np.maximum(np.sum(ab * ab, axis=2), 1e-300),
-                0.0, 1.0)
-    nearest = a + f[..., None] * ab
-    return np.min(np.linalg.norm(p - nearest, axis=2), axis=1)
+    ab2 = np.maximum(np.sum(ab * ab, axis=2), 1e-300)
+    out = np.empty(len(p))
+    block = max(1, (1 << 20) // max(1, len(path)))
+    for i in range(0, len(p), block):
+        q = p[i:i + block, None, :]
+        f = np.clip(np.sum((q - a) * ab, axis=2) / ab2, 0.0, 1.0)
+        nearest = a + f[..., None] * ab
+        out[i:i + block] = np.min(np.linalg.norm(q - nearest, axis=2), axis=1)
+    return out
 
 
 def _pose(msg):
