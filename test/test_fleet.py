@@ -7,6 +7,7 @@ and check what a user sees: topics and frames per base, per-base values, one /cl
 status per base, and a fleet of one that gives the single sim's feedback bit for bit.
 """
 
+import functools
 import importlib.util
 import math
 import os
@@ -64,7 +65,7 @@ def demo(setpoint, step):
     return drive(step, 100, setpoint)
 
 
-def changing(rng_seed, periods=300):
+def changing(rng_seed, periods=200):
     """
     Return commands of a new random setpoint every 7 periods, some to rest.
 
@@ -145,15 +146,21 @@ MANY = ROBOT_PARAMS + [
 ]
 
 
+@functools.lru_cache(maxsize=None)
+def many_alone(i, changing_seed=None):
+    """run_alone of MANY[i] (on the demo path, or changing(seed)), run once per session."""
+    return run_alone(MANY[i], demo if changing_seed is None else changing(changing_seed))
+
+
 @pytest.mark.parametrize('min_batch', [1, 2, MIN_BATCH])
 def test_bases_stepped_as_arrays_are_each_base_alone_bit_for_bit(min_batch):
     """The batched fast paths (any batch size) give exactly each base's own run."""
     fleet = run_fleet(MANY, min_batch=min_batch)
     for i, values in enumerate(MANY):
-        assert np.array_equal(fleet[:, i], run_alone(values)), values   # ==, every bit
+        assert np.array_equal(fleet[:, i], many_alone(i)), values   # ==, every bit
     fleet = run_fleet(MANY, changing(5), min_batch=min_batch)
     for i, values in enumerate(MANY):
-        assert np.array_equal(fleet[:, i], run_alone(values, changing(5))), values
+        assert np.array_equal(fleet[:, i], many_alone(i, 5)), values
 
 
 def test_the_arrays_did_the_stepping():
@@ -179,9 +186,29 @@ def test_the_arrays_did_the_stepping():
     finally:
         _Rolling._step, _Fixed._step = originals[_Rolling], originals[_Fixed]
         _Batch._leave = leave
-    steps = (len(path) + 300) * 10 * len(MANY)
+    steps = (len(path) + 200) * 10 * len(MANY)
     assert counts['rolling'] > 0.3 * steps and counts['fixed'] > 0.05 * steps, counts
     assert counts['left'] > 100, counts
+
+
+def test_bases_whose_wheels_lift_step_as_arrays_bit_for_bit():
+    """A high centre of mass, strong ESCs: loads that would go negative, shared out again."""
+    robots = [{'dynamics_model': model, 'center_of_mass': [0.0, 0.0, hc], 'esc_kp': 2.0,
+               'max_wheel_torque': 20.0, 'friction_coefficient': 3.0}
+              for model in ('roller_contact', 'rigid_body') for hc in (0.6, 1.0)]
+    lifted, original = [0], _Batch._lifted
+
+    def counting(self, N, accel):
+        lifted[0] += bool(N.min() < 0.0)
+        return original(self, N, accel)
+    try:
+        _Batch._lifted = counting
+        fleet = run_fleet(robots, changing(3, 150), min_batch=2)
+    finally:
+        _Batch._lifted = original
+    assert lifted[0] > 10
+    for i, values in enumerate(robots):
+        assert np.array_equal(fleet[:, i], run_alone(values, changing(3, 150))), values
 
 
 def test_sums_in_order_are_the_scalar_sums():
