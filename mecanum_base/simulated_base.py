@@ -37,6 +37,8 @@ from .odometry import Odometry
 from .params import BY_NAME, combination_refusals, for_node, SIM
 
 # The model's parameters: the sim's part of the schema, less what only its node uses.
+PI, TWO_PI = math.pi, 2.0 * math.pi  # odometry.wrap_angle's
+
 NAMES = tuple(p.name for p in for_node(SIM) if p.name not in (
     'wheel_joint_names', 'command_timeout', 'publish_clock', 'real_time_factor', 'robots'))
 
@@ -260,16 +262,19 @@ class SimulatedBase:
         vx, vy, wz = body.nu[:3].tolist()
         ax, ay = body.accel.tolist()
         N1, N2, N3, N4 = body.loads().tolist()
-        integrate, cos, sin = self.pose.integrate, math.cos, math.sin
+        cos, sin = math.cos, math.sin
+        pose = self.pose
+        px, py, pyaw = pose.x, pose.y, pose.yaw
+        c_yaw, s_yaw = cos(pyaw), sin(pyaw)
         sw1 = sw2 = sw3 = sw4 = 0.0
         u_done = self.u
         done = 0
+        # the ESCs on w = G v (after the first step: the last step's w+, the same floats)
+        w1 = g10 * vx + g11 * vy + g12 * wz
+        w2 = g20 * vx + g21 * vy + g22 * wz
+        w3 = g30 * vx + g31 * vy + g32 * wz
+        w4 = g40 * vx + g41 * vy + g42 * wz
         while done < n:
-            # the ESCs on w = G v
-            w1 = g10 * vx + g11 * vy + g12 * wz
-            w2 = g20 * vx + g21 * vy + g22 * wz
-            w3 = g30 * vx + g31 * vy + g32 * wz
-            w4 = g40 * vx + g41 * vy + g42 * wz
             e1, e2, e3, e4 = s1 - w1, s2 - w2, s3 - w3, s4 - w4
             y1, y2, y3, y4 = z1 + ki_h * e1, z2 + ki_h * e2, z3 + ki_h * e3, z4 + ki_h * e4
             u1, u2, u3, u4 = kp * e1 + y1, kp * e2 + y2, kp * e3 + y3, kp * e4 + y4
@@ -320,13 +325,26 @@ class SimulatedBase:
             vx, vy, wz = nvx, nvy, nwz
             z1, z2, z3, z4 = y1, y2, y3, y4
             u_done = (u1, u2, u3, u4)
-            integrate((vx + wz * cy) * h, (vy - wz * cx) * h, wz * h)
+            # the true pose: Odometry.integrate((vx + wz cy) h, (vy - wz cx) h, wz h) written
+            # out, the same floats (se2_exp, then the turn to the odom frame, wrap_angle)
+            ux, uy, th = (vx + wz * cy) * h, (vy - wz * cx) * h, wz * h
+            sinc = 1.0 - th * th / 6.0 if abs(th) < 1e-4 else sin(th) / th
+            half = 0.5 * th
+            s_half = sin(half)
+            cosc = s_half * (1.0 - half * half / 6.0 if abs(half) < 1e-4 else s_half / half)
+            dx, dy = sinc * ux - cosc * uy, cosc * ux + sinc * uy
+            px += c_yaw * dx - s_yaw * dy
+            py += s_yaw * dx + c_yaw * dy
+            yaw = (pyaw + th + PI) % TWO_PI - PI
+            if yaw != pyaw:
+                pyaw, c_yaw, s_yaw = yaw, cos(yaw), sin(yaw)
             sw1, sw2, sw3, sw4 = sw1 + w1n, sw2 + w2n, sw3 + w3n, sw4 + w4n
-            w_done = (w1n, w2n, w3n, w4n)
+            w1, w2, w3, w4 = w1n, w2n, w3n, w4n
             done += 1
+        pose.x, pose.y, pose.yaw = px, py, pyaw
         if done:
-            self._fast_done(done, (vx, vy, wz) + w_done, (ax, ay), (sw1, sw2, sw3, sw4),
-                            (z1, z2, z3, z4), u_done)
+            self._fast_done(done, (vx, vy, wz, w1, w2, w3, w4), (ax, ay),
+                            (sw1, sw2, sw3, sw4), (z1, z2, z3, z4), u_done)
         return done
 
     def _fixed_steps(self, n):
@@ -357,7 +375,9 @@ class SimulatedBase:
         z1, z2, z3, z4 = self.z.tolist()
         vx, ax = float(body.nu[0]), float(body.accel[0])
         N = body.loads((ax, 0.0)).tolist()
-        integrate = self.pose.integrate
+        pose = self.pose
+        px, py, pyaw = pose.x, pose.y, pose.yaw
+        c_yaw, s_yaw = math.cos(pyaw), math.sin(pyaw)
         sw, u_done, done = 0.0, self.u, 0
         while done < n:
             w1, w2, w3, w4 = vx * k1, vx * k2, vx * k3, vx * k4
@@ -396,9 +416,17 @@ class SimulatedBase:
             ax = (nvx - vx) / h
             vx, u_done, w_done = nvx, (u1, u2, u3, u4), wn
             z1, z2, z3, z4 = y1, y2, y3, y4
-            integrate(vx * h, 0.0, 0.0)
+            # the true pose: Odometry.integrate(vx h, 0, 0) written out, the same floats
+            # (se2_exp of a straight step is (vx h, 0))
+            ux = vx * h
+            px += c_yaw * ux - s_yaw * 0.0
+            py += s_yaw * ux + c_yaw * 0.0
+            yaw = (pyaw + 0.0 + PI) % TWO_PI - PI
+            if yaw != pyaw:
+                pyaw, c_yaw, s_yaw = yaw, math.cos(yaw), math.sin(yaw)
             sw += nvx
             done += 1
+        pose.x, pose.y, pose.yaw = px, py, pyaw
         if done:
             self._fast_done(done, (vx, 0.0, 0.0) + w_done, (ax, 0.0),
                             (sw * k1, sw * k2, sw * k3, sw * k4), (z1, z2, z3, z4), u_done)
