@@ -976,7 +976,7 @@ def test_command_rate_storm_keeps_the_stream(driver, node):
     """
     Keep the stream under up to 200 sets/s of command_rate (50 <-> 100 Hz, by the service).
 
-    At least the lower rate: a timer re-created at every change would never fire.
+    A timer re-created at every change would never fire.
     """
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
@@ -1006,7 +1006,11 @@ def test_command_rate_storm_keeps_the_stream(driver, node):
         node.node.destroy_client(client)
     with d.wheels.cond:
         ticks = [t for t in d.wheels.times if start <= t <= end]
-    assert len(ticks) >= int(50.0 * (end - start)) - 1, (len(ticks), end - start)
+    # A timer re-created at every set would not fire while they come (every 5 ms, under
+    # both periods): the stream would stop. Kept, it goes on at the rates set, 50-100 Hz,
+    # less only what a starved process misses (a timer skips, not repeats, missed periods):
+    # at least half the lower rate tells the two apart however loaded the machine is.
+    assert len(ticks) >= int(25.0 * (end - start)), (len(ticks), end - start)
     assert all(np.allclose(m.data, w, rtol=0, atol=1e-12) for m in d.wheels.messages)
 
 

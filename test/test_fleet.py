@@ -359,8 +359,11 @@ def test_a_fleet_has_topics_frames_values_and_a_status_per_base(launch, test_nod
     for m1, m2 in pairs:
         v1, v2 = m1.twist.twist.linear.x, m2.twist.twist.linear.x
         assert v2 == pytest.approx(1.1 * v1, rel=1e-6)
-    d1 = pairs[-1][0].pose.pose.position.x - first['robot1'].position.x
-    d2 = pairs[-1][1].pose.pose.position.y - first['robot2'].position.y
+    # and it goes 10 % farther over the same stretch of time (from the first of those
+    # stamps: a base's first commands may reach the sim a period or two after the other's,
+    # before the subscription has matched on the sim's side)
+    d1 = pairs[-1][0].pose.pose.position.x - pairs[0][0].pose.pose.position.x
+    d2 = pairs[-1][1].pose.pose.position.y - pairs[0][1].pose.pose.position.y
     assert d2 == pytest.approx(1.1 * d1, rel=0.02) and d1 > 0.05
     # a status of its own for each base, counting its own bad input
     pubs[1].publish(Float64MultiArray(data=[1.0, 2.0]))
