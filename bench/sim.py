@@ -527,11 +527,20 @@ NOTES = [
     'interleaved, each runs with caches the other has used. The per-period bookkeeping of '
     "the tick (the watchdog, the chunk's time, context.ok() every 16th period) is below "
     '0.5 us; the executor, once per 20 ms chunk, nothing measurable.',
+    '- A reader on /clock costs the publisher: in-process as above, roller_contact, 57 us '
+    'of main-thread CPU per period with nobody subscribed, 85 us with one Python subscriber '
+    "on /clock in another process (the bench's setup): the DDS write to a matched "
+    "reliable reader, inside rclpy's publish call. The ceiling pays it too. Fast DDS's "
+    'asynchronous publication (RMW_FASTRTPS_PUBLICATION_MODE=ASYNCHRONOUS) moved about '
+    'a third of it to another thread but gained no wall time on this machine.',
     '- The ceiling still publishes typed messages (the definition of the target), so it '
     'pays what the node paid before; the bytes row is the same publisher refilling and '
-    "publishing wire's bytes, the cheapest publishing this design has. Where the physics "
-    'is cheaper than that of roller_contact the node passes 0.7 of the ceiling, and it '
-    'can pass the ceiling itself (the bound above 1); the rest is the physics.',
+    "publishing wire's bytes, the cheapest publishing this design has. The node stays "
+    'below its bound (0.6-0.65 of it in a run on a quieter machine, load 2-3): physics and '
+    'publishing cost more interleaved than apart (the caches; the write to the reader on '
+    '/clock, dearer in the node than in the bare publisher). Of the targets, that run met '
+    "the paper model's only (0.78); rigid_body (0.60) and roller_contact (0.50, and 0.40 "
+    'at mu 0.3) need cheaper physics, or a cheaper write to the reader, to reach them.',
 ]
 
 if __name__ == '__main__':
