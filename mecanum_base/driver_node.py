@@ -7,11 +7,9 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TransformStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
@@ -60,9 +58,10 @@ class MecanumDriver(Node):
         # polled there (CommandPath.poll), with no timer of the ROS clock (see ros_runtime).
         self.clock_stepped = bool(self.get_parameter('use_sim_time').value)
         self._configure(declare_schema(self, DRIVER, self._configure))
-        if self.clock_stepped:
-            self.create_subscription(ClockMsg, '/clock', self._on_clock, QoSProfile(
-                depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))  # as rclpy's TimeSource
+        if self.clock_stepped:  # called as each /clock moves the node clock, either way
+            self._clock_steps = self.get_clock().create_jump_callback(JumpThreshold(
+                min_forward=Duration(nanoseconds=1), min_backward=Duration(nanoseconds=-1)),
+                post_callback=self._on_clock_step)
 
         stamped = self.p['use_stamped_cmd_vel']
         self.create_subscription(TwistStamped if stamped else Twist, 'cmd_vel',
@@ -160,11 +159,8 @@ class MecanumDriver(Node):
         if self.deadline_timer is None:
             self._arm_deadline()
 
-    def _on_clock(self, msg):
-        # The later of this /clock and the node clock: rclpy's own /clock subscription, which
-        # moves the node clock (cmd_vel is timed on it), may run before or after this one.
-        now_ns = max(stamp_ns(msg.clock), self.get_clock().now().nanoseconds)
-        self._hand_on(self.command.poll(now_ns))
+    def _on_clock_step(self, jump):
+        self._hand_on(self.command.poll(self.get_clock().now().nanoseconds))
 
     def _on_command_timer(self):
         self._hand_on(self.command.tick(self.get_clock().now().nanoseconds))
