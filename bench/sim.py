@@ -321,7 +321,7 @@ def feedback_jitter(test, seconds, process):
 
 
 def node_rtf_reported(test, seconds):
-    """Measure the same from the sim's own /diagnostics, with nobody on /clock."""
+    """Measure the same from the sim's own /diagnostics (the bench still reads /clock)."""
     ns = '/bench_sim_diag_%d' % os.getpid()
     diags = test.collect(DiagnosticArray, '/diagnostics', depth=100)
     sim = NodeProcess('mecanum_sim', namespace=ns, params=AS_FAST_AS_POSSIBLE)
@@ -400,7 +400,7 @@ def main():
         new, old = node_best['new: ' + label], node_best['baseline: ' + label]
         print('node, %s: %.1f (%.2f of the ceiling), the old node %.1f (%.2f)'
               % (label, new, new / ceiling, old, old / ceiling), flush=True)
-    print('node, paper: %.1f with nobody on /clock (sim_time in its /diagnostics)'
+    print('node, paper: %.1f, at rest (sim_time in its /diagnostics)'
           % reported, flush=True)
     load = os.getloadavg()
     cmd = 'bash bench/run sim.py' + (' --seconds %g' % args.seconds
@@ -461,7 +461,8 @@ def main():
         'the physics is cheap. (The old node publishes typed messages, as the ceiling does: '
         'its bound is P / (P + C).)',
         '',
-        'mecanum_sim, paper, at rest, nobody on /clock: %.1f x real time (sim_time in its '
+        'mecanum_sim, paper, at rest, the bench still reading its /clock: %.1f x real time '
+        '(sim_time in its '
         '/diagnostics over the wall).' % reported,
         '',
         'At real time (real_time_factor 1, publish_clock): the interval between wheel_states '
@@ -536,11 +537,14 @@ NOTES = [
     '- The ceiling still publishes typed messages (the definition of the target), so it '
     'pays what the node paid before; the bytes row is the same publisher refilling and '
     "publishing wire's bytes, the cheapest publishing this design has. The node stays "
-    'below its bound (0.6-0.65 of it in a run on a quieter machine, load 2-3): physics and '
+    'below its bound (0.55-0.7 of it): physics and '
     'publishing cost more interleaved than apart (the caches; the write to the reader on '
-    '/clock, dearer in the node than in the bare publisher). Of the targets, that run met '
-    "the paper model's only (0.78); rigid_body (0.60) and roller_contact (0.50, and 0.40 "
-    'at mu 0.3) need cheaper physics, or a cheaper write to the reader, to reach them.',
+    '/clock, dearer in the node than in the bare publisher). Alone, with no reader of its '
+    '/clock at all (not even the subscription of this bench, which stays for the whole run), '
+    'the node reached 273x at rest in the paper model (by hand, its own /diagnostics), '
+    'twice what the row above it gives: the reader costs the node about half its speed. '
+    'Where the table falls short of the targets, the node needs cheaper physics or a '
+    'cheaper write to the reader to reach them.',
 ]
 
 if __name__ == '__main__':
