@@ -154,7 +154,7 @@ needs_sim = pytest.mark.skipif(
 
 
 # The demo's path is only driven and compared (no fit on it): at twice the pace.
-PATH_RTF = 2 * RTF
+PATH_RTF = 4 * RTF
 
 
 def _demo_path_error(launch, test_node, ns, driver_args=(), sim_params=SIM):
@@ -205,10 +205,14 @@ ROLLER_SCALES = [math.tan(math.radians(ALPHA)), (D['half_track_width'] + D['half
 
 
 @needs_sim
-@pytest.mark.parametrize('sim_params, scales', [(SIM, [1.0, 1.0]), (ROLLERS, ROLLER_SCALES)],
-                         ids=['radii', 'radii_and_roller_angle'])
 def test_end_to_end_live_calibration_cuts_the_demo_path_error_tenfold(
-        tmp_path, launch, test_node, namespace, sim_params, scales):
+        tmp_path, launch, test_node, namespace):
+    """
+    Radii 3 % off and rollers at 40 degrees: live, the fit finds all six factors.
+
+    Radii alone are a part of this case (the offline tests take the fit's cases one by one).
+    """
+    sim_params, scales = ROLLERS, ROLLER_SCALES
     ns = namespace + '_cal'
     sim = launch('mecanum_sim', namespace=ns, params=sim_params)
     driver = launch('mecanum_driver', namespace=ns, params=DRIVER)
