@@ -356,6 +356,9 @@ def test_a_fleet_has_topics_frames_values_and_a_status_per_base(launch, test_nod
     pairs = [(m, by_stamp[stamp(m)]) for m in list(truth['robot1'].messages)
              if stamp(m) in by_stamp and m.twist.twist.linear.x > 0.25]
     assert len(pairs) > 20, sim.output()
+    # the later half: both bases at their steady speed (one may have started later, its
+    # first commands in before the sim's subscription matched them)
+    pairs = pairs[len(pairs) // 2:]
     for m1, m2 in pairs:
         v1, v2 = m1.twist.twist.linear.x, m2.twist.twist.linear.x
         assert v2 == pytest.approx(1.1 * v1, rel=1e-6)
