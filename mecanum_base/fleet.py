@@ -158,7 +158,7 @@ class Fleet:
 
     def _fast_table(self):
         """Return the bases' constants of the fast paths, rebuilt when a model was."""
-        key = [(b.body, b._esc_gains) for b in self.bases]
+        key = [(b.body, b.esc_gains) for b in self.bases]
         if len(key) != len(self._table_key) or any(
                 a[0] is not b[0] or a[1] is not b[1] for a, b in zip(key, self._table_key)):
             self._table, self._table_key = _fast_table(self.bases), key
@@ -222,6 +222,19 @@ class _Batch:
                 self._step(n)
             if self.bases and self.done:
                 self._hand_back(range(len(self.bases)), *self._poses())
+
+    def _esc_and_loads(self):
+        """
+        Run the ESCs' PI law on the wheel speeds W: (integrators, torques, unsaturated, loads).
+
+        As SimulatedBase's fast paths: y = z + ki h e, u = kp e + y, e = s - w; the loads
+        from the last step's acceleration (= body.loads()) where any base has load transfer.
+        """
+        c = self.c
+        e = self.S - self.W
+        y = self.Z + c['ki_h'] * e
+        u = c['kp'] * e + y
+        return y, u, np.abs(u) <= c['tmax'], self._loads() if c['any_transfer'] else self.N
 
     def _lifted(self, N, accel):
         """Give a base with a wheel that would lift its loads as body.loads does."""
@@ -313,7 +326,7 @@ class _Rolling(_Batch):
         self.A = _columns([b.body.accel for b in bases])            # ax, ay
         self.o = _columns([b.body.rolling_sign for b in bases])
         c, (vx, vy, wz) = self.c, self.V
-        self.N = self._lifted(c['n0'] + c['nx'] * self.A[0] + c['ny'] * self.A[1], self.A)
+        self.N = self._loads()
         self.W = c['Gx'] * vx + c['Gy'] * vy + c['Gw'] * wz          # w = G v
         th = wz * self.h
         self.cos, self.sin = np.cos(th), np.sin(th)
@@ -322,16 +335,13 @@ class _Rolling(_Batch):
     def _load_accel(accel):
         return accel
 
+    def _loads(self):
+        c = self.c
+        return self._lifted(c['n0'] + c['nx'] * self.A[0] + c['ny'] * self.A[1], self.A)
+
     def _step(self, n):
         c, h, V, w = self.c, self.h, self.V, self.W
-        # the ESCs on w = G v (the last step's w+)
-        e = self.S - w
-        y = self.Z + c['ki_h'] * e
-        u = c['kp'] * e + y
-        ok = np.abs(u) <= c['tmax']
-        N = self.N
-        if c['any_transfer']:  # loads from the last step's acceleration (= body.loads())
-            N = self._lifted(c['n0'] + c['nx'] * self.A[0] + c['ny'] * self.A[1], self.A)
+        y, u, ok, N = self._esc_and_loads()  # the ESCs on w = G v (the last step's w+)
         # rolling resistance at its bound, against the rolling: f_i = -c_rr N_i o_i
         f = c['neg_crr'] * N * self.o
         q = u - c['d'] * w
@@ -374,7 +384,7 @@ class _Fixed(_Batch):
         super().__init__(table, picks, bases)
         self.vx = np.array([b.body.nu[0] for b in bases])
         self.ax = np.array([b.body.accel[0] for b in bases])
-        self.N = self._lifted(self.c['n0'] + self.c['nx'] * self.ax, (self.ax,))
+        self.N = self._loads()
         self.W = self.vx * self.c['inv_r']
         self.zero = np.zeros(len(bases))
         self.all_roller = bool(self.c['roller'].all())
@@ -383,16 +393,13 @@ class _Fixed(_Batch):
     def _load_accel(accel):
         return (accel[0], 0.0)
 
+    def _loads(self):
+        return self._lifted(self.c['n0'] + self.c['nx'] * self.ax, (self.ax,))
+
     def _step(self, n):
         c, h, vx, w = self.c, self.h, self.vx, self.W
         k = c['inv_r']
-        e = self.S - w
-        y = self.Z + c['ki_h'] * e
-        u = c['kp'] * e + y
-        ok = np.abs(u) <= c['tmax']
-        N = self.N
-        if c['any_transfer']:  # loads from the last step's acceleration (= body.loads())
-            N = self._lifted(c['n0'] + c['nx'] * self.ax, (self.ax,))
+        y, u, ok, N = self._esc_and_loads()
         uk = u * k
         nvx = (c['m_fixed'] * vx + h * _in_order(uk)) / c['m_fixed_h']
         wn = nvx * k
@@ -455,7 +462,7 @@ def _fast_table(bases):
     cols = []
     for base in (b for b in bases if b.body is not None):
         f, h = base.body.reduced, base.h
-        kp, ki_h, tmax = base._esc_gains
+        kp, ki_h, tmax = base.esc_gains
         G, H, M = np.array(f.G), np.array(f.H), np.array(f.M_v_inv)
         axes = np.array(f.axes)
         roller = f.mu is not None

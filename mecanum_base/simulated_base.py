@@ -86,7 +86,8 @@ class SimulatedBase:
         self.dynamics = WheelDynamics(self.M, p['viscous_friction'])
         self.h = 1.0 / p['physics_rate']
         self.period_steps = max(1, int(round(p['physics_rate'] / p['feedback_rate'])))
-        self._esc_gains = (p['esc_kp'], p['esc_ki'] * self.h, p['max_wheel_torque'])
+        # the ESC law's constants (kp, ki h, torque limit): the fast paths', and the fleet's
+        self.esc_gains = (p['esc_kp'], p['esc_ki'] * self.h, p['max_wheel_torque'])
         self.Ad, self.Bd = self.dynamics.zoh(self.h)
         self._AB = np.hstack([self.Ad, self.Bd])
         self._build_fast_path(self.period_steps)
@@ -254,7 +255,7 @@ class SimulatedBase:
         k1, k2, k3, k4 = f.wheel_k
         transfer, d, iw, m, cx, cy = f.transfer, f.d, f.iw, f.m, f.cx, f.cy
         o1, o2, o3, o4 = body.rolling_sign
-        kp, ki_h, tmax = self._esc_gains
+        kp, ki_h, tmax = self.esc_gains
         cap_h = f.mu * h if f.mu is not None else -1.0  # < 0: no friction limit
         crr = f.c_rr
         s1, s2, s3, s4 = self.setpoint.tolist()
@@ -363,7 +364,7 @@ class SimulatedBase:
         Stops before the first step in which that fails or an ESC would saturate.
         """
         body, h, f = self.body, self.h, self.body.reduced
-        kp, ki_h, tmax = self._esc_gains
+        kp, ki_h, tmax = self.esc_gains
         k1, k2, k3, k4 = f.inv_r
         iw, d, transfer, m_fixed, m_fixed_h = f.iw, f.d, f.transfer, f.m_fixed, f.m_fixed_h
         n01, n02, n03, n04 = f.n0
