@@ -30,6 +30,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -47,6 +48,8 @@ from mecanum_base.wire import ClockWire, JointStateWire, OdometryWire  # noqa: E
 from nav_msgs.msg import Odometry as OdometryMsg  # noqa: E402
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from report import Dispatch, header  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
@@ -244,6 +247,41 @@ class DemoCommands:
 
 
 CLOCK = Dispatch()  # subscribed once (destroying a subscription under the spin is a race)
+CLOCK_POLL = 0.005  # the bench takes the newest /clock this often [wall s]
+
+
+class ClockReader:
+    """
+    The bench's reader of /clock: as rclpy's TimeSource subscribes (best effort, depth 1).
+
+    Its own node and executor, spun in a thread that takes the newest message every
+    CLOCK_POLL of wall time, to CLOCK. A Python subscriber taking every message (at 100x
+    real time, 10,000 a second) uses a whole core: on two cores it took the one that the
+    node's physics process runs on, and measured the machine rather than the node. This one
+    uses some 0.1-0.2 of a core (its DDS thread still receives every message).
+    """
+
+    def __init__(self):
+        self.node = rclpy.create_node('bench_clock_reader')
+        self.node.create_subscription(Clock, '/clock', CLOCK, QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self):
+        while not self._stop.is_set() and rclpy.ok():
+            self.executor.spin_once(timeout_sec=0.0)
+            self._stop.wait(CLOCK_POLL)
+
+    def close(self):
+        """Stop taking /clock; destroy the node."""
+        self._stop.set()
+        self.thread.join(5.0)
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
 
 
 def node_rtf(test, seconds, params, label, process=NodeProcess):
@@ -367,7 +405,7 @@ def main():
     Baseline.script = baseline_node()
     rclpy.init()
     test = TestNode('bench_sim')
-    test.node.create_subscription(Clock, '/clock', CLOCK, 100)
+    reader = ClockReader()
     node_best, jitter = {}, {'new': [], 'baseline': []}
     try:
         reported = node_rtf_reported(test, args.seconds)
@@ -390,6 +428,7 @@ def main():
                 print('  jitter %s: p50 %.2f ms, p99 %.2f ms, max %.2f ms'
                       % ((who,) + jitter[who][-1]), flush=True)
     finally:
+        reader.close()
         test.close()
         rclpy.try_shutdown()
     ceiling, raw = node_best['ceiling'], node_best['ceiling, bytes']
@@ -436,30 +475,33 @@ def main():
         'simulated time on /clock over the wall time, counted in the bench process), against '
         'the publish ceiling, a bare rclpy process publishing the same three messages per '
         'feedback period (Clock, JointState, Odometry; plain rclpy, default checked message '
-        'fields, no physics) with the same subscriber on /clock; for reference the same bare '
+        'fields, no physics) with the same reader of /clock (best effort, depth 1, the newest '
+        'taken every %g ms: see the notes); for reference the same bare '
         'publisher sending the three messages as serialized bytes, refilled per period from '
         "mecanum_base.wire as the node does (what the node's publishing costs without its "
         'physics); and the old node (commit %s, typed messages, run from git beside the new '
-        'one). Same run, the best of %d interleaved rounds:' % (BASELINE, NODE_ROUNDS),
+        'one). Same run, the best of %d interleaved rounds:' % (
+            CLOCK_POLL * 1e3, BASELINE, NODE_ROUNDS),
         '',
         '| dynamics_model | node: real-time factor | node / ceiling | the old node | '
-        'old / ceiling | bound: P R / ((P + R) C) |',
+        'old / ceiling | bound: min(P, R) / C |',
         '|---|---|---|---|---|---|',
         '| bare publisher (the ceiling, C) | %.1f | 1.00 | | | |' % ceiling,
         '| bare publisher of serialized bytes (R) | %.1f | %.2f | | | |' % (raw, raw / ceiling),
     ] + ['| %s | %.1f | %.2f | %.1f | %.2f | %.2f |' % (
         label, node_best['new: ' + label], node_best['new: ' + label] / ceiling,
         node_best['baseline: ' + label], node_best['baseline: ' + label] / ceiling,
-        pure[label] * raw / ((pure[label] + raw) * ceiling))
+        min(pure[label], raw) / ceiling)
         for label, _ in NODE_MODELS] + [
         '',
-        'The bound: per simulated second the node computes the physics (1 / P wall seconds, P '
-        'the real-time multiple of the pure model on the demo path, above) and publishes its '
-        'feedback as serialized bytes, as the bytes row does (1 / R); the publish call of '
-        'rclpy holds the GIL, so the two cannot overlap in one process, and the node reaches '
-        'at most 1 / (1/P + 1/R): a fraction P R / ((P + R) C) of the ceiling, above 1 where '
-        'the physics is cheap. (The old node publishes typed messages, as the ceiling does: '
-        'its bound is P / (P + C).)',
+        'The bound: at real_time_factor 0 the node steps its physics in a process of its own '
+        '(mecanum_base.fleet_process), a few feedback periods ahead, while it publishes the '
+        'last ones as serialized bytes, as the bytes row does: on two cores it reaches at '
+        'most the slower of the two, min(P, R), P the real-time multiple of the pure model on '
+        'the demo path (above), R the bytes row: a fraction min(P, R) / C of the ceiling. The '
+        'bench, the DDS threads and the hand-over between the processes share the same two '
+        'cores. (The old node, one process publishing typed messages as the ceiling does, '
+        'is bound by P C / (P + C).)',
         '',
         'mecanum_sim, paper, at rest, the bench still reading its /clock: %.1f x real time '
         '(sim_time in its '
@@ -528,23 +570,38 @@ NOTES = [
     'interleaved, each runs with caches the other has used. The per-period bookkeeping of '
     "the tick (the watchdog, the chunk's time, context.ok() every 16th period) is below "
     '0.5 us; the executor, once per 20 ms chunk, nothing measurable.',
-    '- A reader on /clock costs the publisher: in-process as above, roller_contact, 57 us '
-    'of main-thread CPU per period with nobody subscribed, 85 us with one Python subscriber '
-    "on /clock in another process (the bench's setup): the DDS write to a matched "
-    "reliable reader, inside rclpy's publish call. The ceiling pays it too. Fast DDS's "
-    'asynchronous publication (RMW_FASTRTPS_PUBLICATION_MODE=ASYNCHRONOUS) moved about '
-    'a third of it to another thread but gained no wall time on this machine.',
-    '- The ceiling still publishes typed messages (the definition of the target), so it '
-    'pays what the node paid before; the bytes row is the same publisher refilling and '
-    "publishing wire's bytes, the cheapest publishing this design has. The node stays "
-    'below its bound (0.55-0.7 of it): physics and '
-    'publishing cost more interleaved than apart (the caches; the write to the reader on '
-    '/clock, dearer in the node than in the bare publisher). Alone, with no reader of its '
-    '/clock at all (not even the subscription of this bench, which stays for the whole run), '
-    'the node reached 273x at rest in the paper model (by hand, its own /diagnostics), '
-    'twice what the row above it gives: the reader costs the node about half its speed. '
-    'Where the table falls short of the targets, the node needs cheaper physics or a '
-    'cheaper write to the reader to reach them.',
+    '- A reader on /clock costs the publisher, in the kernel: each DDS write to it wakes '
+    'threads. Measured with perf and /proc in one process (the node before the physics '
+    'process, paper, 138x): the reliable writer signals its event thread (dds.ev) on every '
+    'sample, 46,000 voluntary and 50,000 involuntary context switches a second, a third of '
+    "the node's CPU in finish_task_switch; Fast DDS's shared-memory transport posts a "
+    "semaphore to the reader's listening thread per message (sem_post, a futex wake: 12 % "
+    "of the node's CPU). A best-effort /clock writer took the first away and gained the "
+    'node 3 %, and the ceiling as much (it pays the same writes), so the ratio did not move.',
+    "- The bench's reader was the bigger cost: a Python subscriber taking every /clock, as "
+    'this bench first had it, used 0.9-1.0 of a core at every rate measured (the ceiling '
+    'and every model), so on two cores the node had one, and its physics and its '
+    "publishing shared it. Threads do not help there: rclpy's publish holds the GIL (a "
+    'Python thread beside a publishing loop ran at half speed; the two together got 1.07 '
+    'of a core), and a publish that releases it (rcl through ctypes) starved beside a busy '
+    'thread (5,000 publishes in 2 s against 270,000 alone): it waits for the GIL after '
+    "every call. The bench now reads /clock as a node on sim time subscribes to it (rclpy's "
+    'TimeSource: best effort, depth 1), the newest message every %g ms: 0.1-0.2 of a '
+    'core. The ceiling reads the same.' % (CLOCK_POLL * 1e3),
+    '- Changed: at real_time_factor 0 (owning /clock, on more than one core) mecanum_sim '
+    'moves its fleet into a spawned worker process (mecanum_base.fleet_process) that steps '
+    'it in batches of 16 feedback periods, at most 3 batches ahead of what the node has '
+    "published, and sends each period back as float64 bytes: bit for bit the fleet's "
+    '(test_fleet_process, and test_sim at the node). Commands and parameters go with the '
+    'credit for a batch and take effect from a fixed batch on. Measured with the polled '
+    'reader in one run each, the node in one process against the node with the physics '
+    'process, of the ceiling: paper 0.71 and 1.35, rigid_body 0.52 and 0.86, '
+    'roller_contact 0.45 and 0.69, at mu 0.3 0.38 and 0.52.',
+    '- Where it is bound now, by /proc at roller_contact mu 0.8 (150x): the worker uses a '
+    'whole core (the pure model costs 49 us per period on the demo path, the hand-over and '
+    'the outputs some 5 us more), the node half a core (publishing); roller_contact is as '
+    'fast as its physics on one core. rigid_body and paper are bound by the two cores '
+    "shared by the node's publishing, its worker, the bench's reader and the DDS threads.",
 ]
 
 if __name__ == '__main__':

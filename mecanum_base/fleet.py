@@ -42,6 +42,8 @@ PER_ROBOT = tuple(n for n in NAMES if n not in SHARED)  # a base's own values, i
 
 Feedback = namedtuple('Feedback', 'positions velocities efforts')
 Feedback.__doc__ = """What every base's encoders report, (N, 4) each: rad, rad/s, N m."""
+Counts = namedtuple('Counts', 'saturated_steps slip_steps')
+Counts.__doc__ = """Each base's counts since its start: steps saturated (N,), slid (N, 4)."""
 
 
 class Fleet:
@@ -181,6 +183,24 @@ class Fleet:
     def twists(self):
         """Return the true body twists in each base_link, (N, 3): vx, vy [m/s], wz [rad/s]."""
         return np.array([b.twist for b in self.bases])
+
+    def counts(self):
+        """Return each base's steps saturated (N,) and each contact's steps slid (N, 4)."""
+        return Counts(np.array([b.saturated_steps for b in self.bases]),
+                      np.array([b.slip_steps for b in self.bases]))
+
+    def take_slip_peaks(self):
+        """
+        Return each contact's largest |slip speed| along its roller axis since the last call.
+
+        (N, 4) [m/s]: the peak over the steps that slid and the slip of now; the peaks
+        start again from zero.
+        """
+        peaks = []
+        for b in self.bases:
+            peaks.append(np.maximum(b.slip_peak, np.abs(b.slip_speed)))
+            b.slip_peak = np.zeros(4)
+        return np.array(peaks)
 
 
 class _Batch:

@@ -10,11 +10,11 @@ on one clock (fleet.Fleet), one /clock.
 
 import array
 import math
+import os
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
-import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -23,6 +23,7 @@ from std_msgs.msg import Float64MultiArray
 
 from .clock_watch import ClockWatch
 from .fleet import Fleet, PER_ROBOT, SHARED
+from .fleet_process import FleetProcess
 from .frames import frame_ids
 from .params import SIM
 from .ros_common import BadInput, diagnostic_status, sole_publisher, started
@@ -113,10 +114,10 @@ class MecanumSim(Node):
         self._configure()
         self._diag_wall = time.monotonic()
         self._diag_sim = self.fleet.time
+        counts = self.fleet.counts()
         for r in self.robots:
-            base = self.fleet.bases[r.index]
-            r.diag_mark = base.saturated_steps
-            r.slip_mark = base.slip_steps.copy()
+            r.diag_mark = int(counts.saturated_steps[r.index])
+            r.slip_mark = counts.slip_steps[r.index].copy()
         # Diagnostics and the clock watch run on the wall's steady clock: they go on when
         # the node clock stops (use_sim_time, and no /clock moves it).
         self.create_timer(1.0, self._publish_diagnostics, clock=self.steady)
@@ -182,6 +183,7 @@ class MecanumSim(Node):
     def _retime(self):
         """(Re)create the tick for the feedback period and tie the time to the pacing clock."""
         self.rate = self.p['real_time_factor'] if self.own_time else 1.0
+        self._place_fleet()
         self._anchor()
         period = self.fleet.period_steps * self.fleet.h
         # A slow real_time_factor (1e-12 is accepted) makes the period long past what a timer
@@ -190,6 +192,33 @@ class MecanumSim(Node):
         if self.timer is not None:
             self.destroy_timer(self.timer)
         self.timer = self.create_timer(period, self._tick, clock=self.pace_clock)
+
+    def _place_fleet(self):
+        """
+        As fast as it can (real_time_factor 0, owning the time), the fleet steps in a process.
+
+        Its own process (fleet_process.FleetProcess), on a machine of more than one core:
+        there the physics of the next periods and the publishing of the last overlap. Paced
+        (or on one core), it steps here, where a period's work is a small part of its time.
+        Moving it back, the periods the process has sent are published first.
+        """
+        apart = self.own_time and self.rate == 0.0 and (os.cpu_count() or 1) > 1
+        process = isinstance(self.fleet, FleetProcess)
+        if apart and not process:
+            self.fleet = FleetProcess(self.fleet)
+        elif process and not apart:
+            worker = self.fleet
+            fleet = worker.take_back()
+            while worker.queued():
+                worker.advance()
+                self._publish_feedback()
+            self.fleet = fleet
+
+    def destroy_node(self):
+        """End the physics process, if the fleet steps in one; destroy the node."""
+        if isinstance(self.fleet, FleetProcess):
+            self.fleet.close()
+        super().destroy_node()
 
     def _anchor(self):
         """Tie the simulated time to the pacing clock from now on."""
@@ -269,12 +298,12 @@ class MecanumSim(Node):
         if self.clock_pub is not None:
             self.clock_pub.publish(self.clock_wire.message(ns))
         positions, velocities, efforts = (a.tolist() for a in fleet.feedback())
-        for r, base in zip(self.robots, fleet.bases):
-            i, pose = r.index, base.pose
+        poses, twists = fleet.poses().tolist(), fleet.twists().tolist()
+        for r in self.robots:
+            i = r.index
             r.states_pub.publish(r.states_wire.message(ns, positions[i], velocities[i],
                                                        efforts[i]))
-            r.truth_pub.publish(r.truth_wire.message(ns, pose.x, pose.y, pose.yaw,
-                                                     *base.twist.tolist()))
+            r.truth_pub.publish(r.truth_wire.message(ns, *poses[i], *twists[i]))
 
     # Diagnostics -----------------------------------------------------------------------
 
@@ -284,19 +313,22 @@ class MecanumSim(Node):
         self._diag_sim, self._diag_wall = fleet.time, now
         steps = max(1.0, (fleet.time - sim0) / fleet.h)
         rtf = (fleet.time - sim0) / max(now - wall0, 1e-9)
-        msg = DiagnosticArray(status=[self._status(r, rtf, steps) for r in self.robots])
+        counts, peaks = fleet.counts(), fleet.take_slip_peaks().tolist()
+        msg = DiagnosticArray(status=[self._status(r, rtf, steps, counts, peaks[r.index])
+                                      for r in self.robots])
         set_stamp(msg.header.stamp, self._stamp_ns())
         self.diag_pub.publish(msg)
 
-    def _status(self, robot, rtf, steps):
+    def _status(self, robot, rtf, steps, counts, peaks):
         """Build one base's status: its time, saturation, commands, bad input and slip."""
-        base = self.fleet.bases[robot.index]
-        sat0, robot.diag_mark = robot.diag_mark, base.saturated_steps
+        saturated = int(counts.saturated_steps[robot.index])
+        slipped = counts.slip_steps[robot.index]
+        sat0, robot.diag_mark = robot.diag_mark, saturated
         values = {
             'sim_time': self.fleet.time,
             'real_time_factor': rtf,
-            'saturated_fraction': (base.saturated_steps - sat0) / steps,
-            'saturated_steps': base.saturated_steps,
+            'saturated_fraction': (saturated - sat0) / steps,
+            'saturated_steps': saturated,
             'command_age': -1.0 if robot.last_command is None
             else self.fleet.time - robot.last_command,
             'watchdog_trips': robot.watchdog_trips,
@@ -305,20 +337,20 @@ class MecanumSim(Node):
         if not self.own_time:
             values['clock_stalled'] = self.clock_watch.stalled_for(self.steady.now().nanoseconds)
         values.update(('bad_input.' + k, v) for k, v in sorted(robot.bad.counts.items()))
-        values.update(self._slip_values(robot, base, steps))
+        values.update(self._slip_values(robot, slipped, peaks, steps))
         level = DiagnosticStatus.WARN if robot.bad.total else DiagnosticStatus.OK
         message = '%d bad inputs ignored' % robot.bad.total if robot.bad.total else 'ok'
         if self.clock_stopped:
             level, message = DiagnosticStatus.ERROR, 'clock stopped, ' + message
         if values['saturated_fraction'] > 0.0:
             message += ', wheel torque saturated'
-        if any(base.slip_steps != robot.slip_mark):
+        if any(slipped != robot.slip_mark):
             message += ', wheels slipping'
-        robot.slip_mark = base.slip_steps.copy()
+        robot.slip_mark = slipped.copy()
         return diagnostic_status(robot.status_name, level, message, values)
 
     @staticmethod
-    def _slip_values(robot, base, steps):
+    def _slip_values(robot, slipped, peaks, steps):
         """
         Report per wheel the slip speed along the roller axis and the share of steps slipping.
 
@@ -326,11 +358,9 @@ class MecanumSim(Node):
         null mode's rim speed now; rigid_body: 0); <joint>.slip_fraction the share of the
         physics steps since then in which that contact slid at its friction limit.
         """
-        peak, base.slip_peak = np.maximum(base.slip_peak, np.abs(base.slip_speed)), np.zeros(4)
-        fraction = (base.slip_steps - robot.slip_mark) / steps
-        values = {'dynamics_model': base.p['dynamics_model']}
-        for name, speed, share in zip(robot.p['wheel_joint_names'], peak.tolist(),
-                                      fraction.tolist()):
+        fraction = (slipped - robot.slip_mark) / steps
+        values = {'dynamics_model': robot.p['dynamics_model']}
+        for name, speed, share in zip(robot.p['wheel_joint_names'], peaks, fraction.tolist()):
             values[name + '.slip_speed'] = speed
             values[name + '.slip_fraction'] = share
         return values

@@ -5,6 +5,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from mecanum_base.dynamics import mass_matrix
+from mecanum_base.fleet import Fleet
 from mecanum_base.harness import diagnostics, wait_until
 from mecanum_base.kinematics import MecanumKinematics
 from mecanum_base.params import BY_NAME
@@ -288,6 +289,105 @@ def test_as_fast_as_possible_and_a_clean_ctrl_c(launch, test_node, namespace):
     assert sim.stop() == 0
     output = sim.output()
     assert 'Traceback' not in output and 'Exception' not in output, output
+
+
+def _physics_processes(pid):
+    """Return the ids of the physics processes (fleet_process) the process pid started."""
+    with open('/proc/%d/task/%d/children' % (pid, pid)) as f:
+        children = [int(c) for c in f.read().split()]
+    found = []
+    for child in children:
+        try:
+            with open('/proc/%d/cmdline' % child, 'rb') as f:
+                if b'spawn_main' in f.read():  # multiprocessing's (not its resource tracker)
+                    found.append(child)
+        except OSError:
+            pass  # gone meanwhile
+    return found
+
+
+def test_as_fast_as_possible_each_period_is_the_models_bit_for_bit(launch, test_node, namespace):
+    """
+    At real_time_factor 0 the physics steps in a process of its own: the feedback is the same.
+
+    Seeded noise on the wheel speeds, and a start away from the origin: every wheel_states
+    and ground_truth received is, bit for bit, the model's (a Fleet of one stepped here with
+    the same values) at the period of its stamp, each period's feedback drawn once. (A
+    loaded test process may miss some of them: each one received is compared at its own.)
+    """
+    values = {'dynamics_model': 'roller_contact', 'feedback_noise_std': 0.05,
+              'noise_seed': 11, 'encoder_ticks_per_rev': 4096, 'initial_pose': [1.0, -2.0, 0.5]}
+    states = test_node.collect(JointState, namespace + '/wheel_states', depth=5000)
+    truth = test_node.collect(Odometry, namespace + '/ground_truth', depth=5000)
+    sim = launch('mecanum_sim', namespace=namespace,
+                 params=dict(values, publish_clock=True, real_time_factor=0.0))
+    assert states.wait_count(300, timeout=20.0) and truth.wait_count(300, timeout=20.0), \
+        sim.output()
+    period = 1.0 / D['feedback_rate']
+    got = {round(stamp(m) / period): m for m in list(states.messages)}
+    poses = {round(stamp(m) / period): m.pose.pose for m in list(truth.messages)}
+    ref, k, compared = Fleet([values]), 0, 0
+    for n in sorted(got)[:300]:
+        while k < n:
+            ref.advance()
+            k += 1
+            q, qd, u = (a[0].tolist() for a in ref.feedback())
+        msg = got[n]
+        assert stamp(msg) == pytest.approx(ref.time, abs=1e-9)
+        assert (list(msg.position), list(msg.velocity), list(msg.effort)) == (q, qd, u), n
+        if n in poses:
+            x, y, yaw = ref.poses()[0].tolist()
+            p = poses[n]
+            assert (p.position.x, p.position.y, p.orientation.z, p.orientation.w) == (
+                x, y, math.sin(0.5 * yaw), math.cos(0.5 * yaw)), n
+            compared += 1
+    assert compared > 100 and len({tuple(m.velocity) for m in got.values()}) > 100
+    assert len(_physics_processes(sim.proc.pid)) == 1  # it stepped apart
+
+
+def test_as_fast_as_possible_commands_parameters_then_real_time(launch, test_node, namespace):
+    """
+    At real_time_factor 0 commands, parameters and counts pass the physics process.
+
+    A command and a new torque limit reach the physics process; its counts reach
+    /diagnostics; real_time_factor 1 brings the physics back to the node, the clock going on
+    from where it was. The torque limit: 0.03 N m holds a wheel at most at
+    0.03 / viscous_friction = 3 rad/s (paper model, straight ahead), half the 6 rad/s
+    commanded.
+    """
+    sim = launch('mecanum_sim', namespace=namespace,
+                 params={'publish_clock': True, 'real_time_factor': 0.0, 'command_timeout': 0.0})
+    states = test_node.collect(JointState, namespace + '/wheel_states', depth=100)
+    diags = test_node.collect(DiagnosticArray, '/diagnostics', depth=100)
+    node = namespace + '/mecanum_sim'
+    pub = _commands(test_node, namespace)
+    assert wait_until(lambda: len(_physics_processes(sim.proc.pid)) == 1, 10.0)
+    w = KIN.inverse(0.3, 0.0, 0.0)
+    pub.publish(Float64MultiArray(data=w.tolist()))
+
+    def speeds():
+        last = states.last
+        return np.abs(last.velocity) if last is not None else np.zeros(4)
+    assert wait_until(lambda: np.allclose(speeds(), np.abs(w), rtol=0.02), 15.0), sim.output()
+    limit = 0.03
+    assert limit / D['viscous_friction'] < 0.6 * np.max(np.abs(w))
+    (result,) = test_node.set_parameters(node, {'max_wheel_torque': limit})
+    assert result.successful, result.reason
+    assert wait_until(lambda: np.max(speeds()) < 0.6 * np.max(np.abs(w)), 15.0), speeds()
+    values = diagnostics(diags, node, lambda v: v['saturated_steps'] > 0, 10.0)
+    assert values is not None, sim.output()
+    before = stamp(states.last)
+    (result,) = test_node.set_parameters(node, {'real_time_factor': 1.0})
+    assert result.successful, result.reason
+    diags.clear()
+    values = diagnostics(diags, node, lambda v: 0.9 <= v['real_time_factor'] <= 1.1, 10.0)
+    assert values is not None, sim.output()
+    assert _physics_processes(sim.proc.pid) == []  # back in the node
+    states.clear()
+    assert states.wait_count(20, timeout=5.0)
+    later = [stamp(m) for m in list(states.messages)]
+    assert min(later) > before and np.all(np.diff(later) > 0.0)
+    assert sim.alive(), sim.output()
 
 
 @pytest.mark.parametrize('model', ['paper', 'rigid_body', 'roller_contact'])
