@@ -5,7 +5,8 @@ One base (robots empty): its topics are the node's own (wheel_commands, wheel_st
 ground_truth). A fleet (robots: [robot1, robot2, ...]): each base's topics under its name
 (robot1/wheel_states), its frames with the prefix robot1/, its values `robot1.<parameter>`
 where given (else the shared ones), its own status on /diagnostics; all stepped together
-on one clock (fleet.Fleet), one /clock.
+on one clock (fleet.Fleet), one /clock. As fast as it can (real_time_factor 0), the fleet
+steps in a process of its own (fleet_process.FleetProcess) while the node publishes.
 """
 
 import array

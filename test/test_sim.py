@@ -281,16 +281,6 @@ def test_real_time_factor_and_a_new_feedback_rate(launch, test_node, namespace):
     assert np.median(gaps) == pytest.approx(0.02, abs=1e-9)
 
 
-def test_as_fast_as_possible_and_a_clean_ctrl_c(launch, test_node, namespace):
-    sim = launch('mecanum_sim', namespace=namespace,
-                 params={'publish_clock': True, 'real_time_factor': 0.0})
-    states = test_node.collect(JointState, namespace + '/wheel_states', depth=1000)
-    assert states.wait_count(200, timeout=15.0), sim.output()
-    assert sim.stop() == 0
-    output = sim.output()
-    assert 'Traceback' not in output and 'Exception' not in output, output
-
-
 def _physics_processes(pid):
     """Return the ids of the physics processes (fleet_process) the process pid started."""
     with open('/proc/%d/task/%d/children' % (pid, pid)) as f:
@@ -304,6 +294,38 @@ def _physics_processes(pid):
         except OSError:
             pass  # gone meanwhile
     return found
+
+
+def _ended(pid):
+    """Return whether process pid has ended (gone, or a zombie its new parent has not reaped)."""
+    try:
+        with open('/proc/%d/stat' % pid) as f:
+            return f.read().rsplit(')', 1)[1].split()[0] == 'Z'
+    except OSError:
+        return True
+
+
+def test_as_fast_as_possible_and_a_clean_ctrl_c(launch, test_node, namespace):
+    sim = launch('mecanum_sim', namespace=namespace,
+                 params={'publish_clock': True, 'real_time_factor': 0.0})
+    states = test_node.collect(JointState, namespace + '/wheel_states', depth=1000)
+    assert states.wait_count(200, timeout=15.0), sim.output()
+    (physics,) = _physics_processes(sim.proc.pid)
+    assert sim.stop() == 0
+    output = sim.output()
+    assert 'Traceback' not in output and 'Exception' not in output, output
+    assert wait_until(lambda: _ended(physics), 5.0)  # it ended too
+
+
+def test_the_physics_process_ends_with_a_killed_sim(launch, test_node, namespace):
+    sim = launch('mecanum_sim', namespace=namespace,
+                 params={'publish_clock': True, 'real_time_factor': 0.0})
+    states = test_node.collect(JointState, namespace + '/wheel_states', depth=10)
+    assert states.wait_count(10, timeout=15.0), sim.output()
+    (physics,) = _physics_processes(sim.proc.pid)
+    sim.proc.kill()  # SIGKILL: no destroy_node, no close; the pipe closes with the process
+    sim.proc.wait()
+    assert wait_until(lambda: _ended(physics), 5.0)
 
 
 def test_as_fast_as_possible_each_period_is_the_models_bit_for_bit(launch, test_node, namespace):
