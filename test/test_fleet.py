@@ -308,12 +308,30 @@ def stamp(msg):
     return stamp_to_sec(msg.header.stamp)
 
 
-def _stream(pubs, w, seconds, rate=50.0):
+def _stream(pubs, w, seconds, rate=50.0, until=None):
+    """Stream a command to every base for `seconds` of wall time, or until until() holds."""
     end = time.monotonic() + seconds
-    while time.monotonic() < end:
+    while time.monotonic() < end and not (until is not None and until()):
         for pub in pubs:
             pub.publish(Float64MultiArray(data=[float(x) for x in w]))
         time.sleep(1.0 / rate)
+
+
+def _settled(truth, a, b, rel=2e-7):
+    """
+    Return the pairs of ground_truth (a's, b's) of one stamp where both bases are at speed.
+
+    At speed: each moving forward within rel of its last speed. Their speed loops converge
+    exponentially; a base whose first commands came later converges later.
+    """
+    by_stamp = {stamp(m): m for m in list(truth[b].messages)}
+    pairs = [(m, by_stamp[stamp(m)]) for m in list(truth[a].messages)
+             if stamp(m) in by_stamp and m.twist.twist.linear.x > 0.25]
+    if not pairs:
+        return []
+    last = [m.twist.twist.linear.x for m in pairs[-1]]
+    return [(m1, m2) for m1, m2 in pairs
+            if all(abs(m.twist.twist.linear.x - v) <= rel * v for m, v in zip((m1, m2), last))]
 
 
 def test_a_fleet_has_topics_frames_values_and_a_status_per_base(launch, test_node, namespace):
@@ -332,7 +350,8 @@ def test_a_fleet_has_topics_frames_values_and_a_status_per_base(launch, test_nod
             for n in names]
     assert all(test_node.wait_for_subscribers(p) for p in pubs), sim.output()
     w = KIN.inverse(0.3, 0.0, 0.0)
-    _stream(pubs, w, 1.5)
+    # until both bases have been at speed for 0.3 s of simulated time (30 periods)
+    _stream(pubs, w, 20.0, until=lambda: len(_settled(truth, *names)) >= 30)
     assert sim.alive(), sim.output()
     # one /clock for all, and it only goes forward
     assert test_node.node.count_publishers('/clock') == 1
@@ -351,20 +370,15 @@ def test_a_fleet_has_topics_frames_values_and_a_status_per_base(launch, test_nod
     o = first['robot2'].orientation
     assert yaw_of_quaternion(o.x, o.y, o.z, o.w) == pytest.approx(math.pi / 2, abs=0.01)
     # the same wheel speeds drive robot2 (wheels 10 % larger, turned 90 degrees) 10 % faster
-    # along its own x, which is the floor's y: the per-base value is its own
-    by_stamp = {stamp(m): m for m in list(truth['robot2'].messages)}
-    pairs = [(m, by_stamp[stamp(m)]) for m in list(truth['robot1'].messages)
-             if stamp(m) in by_stamp and m.twist.twist.linear.x > 0.25]
-    assert len(pairs) > 20, sim.output()
-    # the later half: both bases at their steady speed (one may have started later, its
-    # first commands in before the sim's subscription matched them)
-    pairs = pairs[len(pairs) // 2:]
+    # along its own x, which is the floor's y: the per-base value is its own. Compared where
+    # both are at speed (one may have started later: its first commands in before the sim's
+    # subscription matched them, under load a few seconds)
+    pairs = _settled(truth, *names)
+    assert len(pairs) >= 30, sim.output()
     for m1, m2 in pairs:
         v1, v2 = m1.twist.twist.linear.x, m2.twist.twist.linear.x
         assert v2 == pytest.approx(1.1 * v1, rel=1e-6)
-    # and it goes 10 % farther over the same stretch of time (from the first of those
-    # stamps: a base's first commands may reach the sim a period or two after the other's,
-    # before the subscription has matched on the sim's side)
+    # and it goes 10 % farther over the same stretch of time
     d1 = pairs[-1][0].pose.pose.position.x - pairs[0][0].pose.pose.position.x
     d2 = pairs[-1][1].pose.pose.position.y - pairs[0][1].pose.pose.position.y
     assert d2 == pytest.approx(1.1 * d1, rel=0.02) and d1 > 0.05
