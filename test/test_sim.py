@@ -276,9 +276,12 @@ def test_real_time_factor_and_a_new_feedback_rate(launch, test_node, namespace):
     (result,) = test_node.set_parameters(node, {'feedback_rate': 50.0})
     assert result.successful, result.reason
     states.clear()
-    assert states.wait_count(50, timeout=10.0)
-    gaps = np.diff([stamp(m) for m in list(states.messages)[5:]])
-    assert np.median(gaps) == pytest.approx(0.02, abs=1e-9)
+
+    def last_gaps():  # of the newest 20 (a loaded test may still take a backlog of the old)
+        return np.diff([stamp(m) for m in list(states.messages)[-21:]])
+    assert wait_until(lambda: len(last_gaps()) == 20
+                      and np.median(last_gaps()) == pytest.approx(0.02, abs=1e-9), 10.0), \
+        last_gaps()
 
 
 def _physics_processes(pid):
