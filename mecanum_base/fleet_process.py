@@ -125,6 +125,9 @@ class FleetProcess:
         self._saturated, self._slip = c.saturated_steps.copy(), c.slip_steps.copy()
         self._peaks = np.zeros((self.n, 4))
         self._time = fleet.time
+        # the period taken (none before the first advance: fleet.feedback() here would draw
+        # its noise, which the worker's first period draws)
+        self._feedback = self._poses = self._twists = None
         self._rows = None    # the batch being taken, (batch, row)
         self._k = batch      # the next row of it
         self._queue = []     # batches received, not yet taken
@@ -234,13 +237,12 @@ class FleetProcess:
         return pickle.loads(payload)
 
     def close(self):
-        """End the worker, its fleet with it."""
-        if self._process.is_alive():
-            self._conn.close()
-            self._process.join(5.0)
-            if self._process.is_alive():
-                self._process.kill()
-                self._process.join()
+        """End the worker, its fleet with it: it ends when its end of the pipe closes."""
+        self._conn.close()
+        self._process.join(5.0)
+        if self._process.is_alive():  # stuck: not to outlive the node
+            self._process.kill()
+            self._process.join()
 
     def _send(self, what):
         ops = [(name, i, value) for (name, i), value in self._ops.items()]

@@ -322,7 +322,9 @@ def _settled(truth, a, b, rel=2e-7):
     Return the pairs of ground_truth (a's, b's) of one stamp where both bases are at speed.
 
     At speed: each moving forward within rel of its last speed. Their speed loops converge
-    exponentially; a base whose first commands came later converges later.
+    exponentially; a base whose first commands came later converges later. rel 2e-7 leaves
+    the ratio of the two speeds within 4e-7 of its steady value, under the 1e-6 it is held
+    to.
     """
     by_stamp = {stamp(m): m for m in list(truth[b].messages)}
     pairs = [(m, by_stamp[stamp(m)]) for m in list(truth[a].messages)
@@ -350,8 +352,10 @@ def test_a_fleet_has_topics_frames_values_and_a_status_per_base(launch, test_nod
             for n in names]
     assert all(test_node.wait_for_subscribers(p) for p in pubs), sim.output()
     w = KIN.inverse(0.3, 0.0, 0.0)
-    # until both bases have been at speed for 0.3 s of simulated time (30 periods)
+    # until both bases have been at speed for 0.3 s of simulated time (30 periods); taken
+    # then, before the command times out and they slow down
     _stream(pubs, w, 20.0, until=lambda: len(_settled(truth, *names)) >= 30)
+    pairs = _settled(truth, *names)
     assert sim.alive(), sim.output()
     # one /clock for all, and it only goes forward
     assert test_node.node.count_publishers('/clock') == 1
@@ -373,7 +377,6 @@ def test_a_fleet_has_topics_frames_values_and_a_status_per_base(launch, test_nod
     # along its own x, which is the floor's y: the per-base value is its own. Compared where
     # both are at speed (one may have started later: its first commands in before the sim's
     # subscription matched them, under load a few seconds)
-    pairs = _settled(truth, *names)
     assert len(pairs) >= 30, sim.output()
     for m1, m2 in pairs:
         v1, v2 = m1.twist.twist.linear.x, m2.twist.twist.linear.x

@@ -134,26 +134,22 @@ def test_take_back_returns_the_fleet_after_the_periods_still_queued(worker):
         assert_same_period(fleet, ref)
 
 
-def test_a_failing_worker_raises_with_its_traceback(worker):
+@pytest.mark.parametrize('fault', ['fails', 'is killed'])
+def test_a_worker_that_fails_or_dies_is_an_error_not_a_hang(worker, fault):
     ours = worker(MODELS[:1], batch=BATCH, ahead=AHEAD)
     ours.advance()
-    ours.configure(0, dynamics_model='no such model')
-    with pytest.raises(WorkerError, match='failed'):
+    if fault == 'fails':  # the node gets the worker's traceback
+        ours.configure(0, dynamics_model='no such model')
+    else:
+        os.kill(ours._process.pid, signal.SIGKILL)
+    with pytest.raises(WorkerError, match='failed' if fault == 'fails' else 'died'):
         for _ in range(10 * BATCH):
             ours.advance()
 
 
-def test_a_killed_worker_is_an_error_not_a_hang(worker):
+def test_the_worker_ends_by_itself_when_its_node_lets_go(worker):
     ours = worker(MODELS[:1], batch=BATCH, ahead=AHEAD)
     ours.advance()
-    os.kill(ours._process.pid, signal.SIGKILL)
-    with pytest.raises(WorkerError, match='died'):
-        for _ in range(10 * BATCH):
-            ours.advance()
-
-
-def test_the_worker_ends_when_its_node_lets_go(worker):
-    ours = worker(MODELS[:1], batch=BATCH, ahead=AHEAD)
-    ours.advance()
-    ours.close()
-    assert not ours._process.is_alive()
+    ours._conn.close()  # what the node's exit does, however it exits
+    ours._process.join(10.0)
+    assert ours._process.exitcode == 0  # it returned on the EOF (close() would kill it)

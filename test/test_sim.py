@@ -308,26 +308,22 @@ def _ended(pid):
         return True
 
 
-def test_as_fast_as_possible_and_a_clean_ctrl_c(launch, test_node, namespace):
+@pytest.mark.parametrize('end', ['ctrl-c', 'SIGKILL'])
+def test_as_fast_as_possible_its_physics_process_ends_with_it(launch, test_node, namespace,
+                                                              end):
+    """Ctrl-C: a clean exit, code 0. SIGKILL (no destroy_node): the pipe closes with it."""
     sim = launch('mecanum_sim', namespace=namespace,
                  params={'publish_clock': True, 'real_time_factor': 0.0})
     states = test_node.collect(JointState, namespace + '/wheel_states', depth=1000)
     assert states.wait_count(200, timeout=15.0), sim.output()
     (physics,) = _physics_processes(sim.proc.pid)
-    assert sim.stop() == 0
-    output = sim.output()
-    assert 'Traceback' not in output and 'Exception' not in output, output
-    assert wait_until(lambda: _ended(physics), 5.0)  # it ended too
-
-
-def test_the_physics_process_ends_with_a_killed_sim(launch, test_node, namespace):
-    sim = launch('mecanum_sim', namespace=namespace,
-                 params={'publish_clock': True, 'real_time_factor': 0.0})
-    states = test_node.collect(JointState, namespace + '/wheel_states', depth=10)
-    assert states.wait_count(10, timeout=15.0), sim.output()
-    (physics,) = _physics_processes(sim.proc.pid)
-    sim.proc.kill()  # SIGKILL: no destroy_node, no close; the pipe closes with the process
-    sim.proc.wait()
+    if end == 'ctrl-c':
+        assert sim.stop() == 0
+        output = sim.output()
+        assert 'Traceback' not in output and 'Exception' not in output, output
+    else:
+        sim.proc.kill()
+        sim.proc.wait()
     assert wait_until(lambda: _ended(physics), 5.0)
 
 
