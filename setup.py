@@ -14,17 +14,17 @@ import os
 import stat
 
 # setuptools first: it provides distutils (and so install_data) where Python has dropped it.
-from setuptools import setup  # noqa: I100
+from setuptools import find_packages, setup  # noqa: I100
 
 from distutils.command.install_data import install_data  # noqa: I100, I202
 
 package_name = 'mecanum_base'
 executables = {
-    'mecanum_driver': 'mecanum_base.driver_node:main',
-    'mecanum_sim': 'mecanum_base.sim_node:main',
-    'mecanum_demo': 'mecanum_base.demo:main',
-    'mecanum_calibrate': 'mecanum_base.calibrate_node:main',
-    'mecanum_follow': 'mecanum_base.follow_node:main',
+    'mecanum_driver': 'mecanum_base.nodes.driver:main',
+    'mecanum_sim': 'mecanum_base.nodes.sim:main',
+    'mecanum_demo': 'mecanum_base.tools.demo:main',
+    'mecanum_calibrate': 'mecanum_base.nodes.calibrate:main',
+    'mecanum_follow': 'mecanum_base.nodes.follow:main',
 }
 
 LAUNCHER = (
@@ -55,7 +55,7 @@ class InstallData(install_data):
 setup(
     name=package_name,
     version='0.1.0',
-    packages=[package_name],
+    packages=find_packages(exclude=['test', 'test.*']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),

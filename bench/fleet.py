@@ -25,10 +25,10 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from geometry_msgs.msg import Twist  # noqa: E402
-from mecanum_base.demo import PATH  # noqa: E402
-from mecanum_base.fleet import Fleet, MIN_BATCH  # noqa: E402
-from mecanum_base.harness import Collector, NodeProcess, TestNode, wait_until  # noqa: E402
-from mecanum_base.kinematics import MecanumKinematics  # noqa: E402
+from mecanum_base.core.kinematics import MecanumKinematics  # noqa: E402
+from mecanum_base.physics.fleet import Fleet, MIN_BATCH  # noqa: E402
+from mecanum_base.tools.demo import PATH  # noqa: E402
+from mecanum_base.tools.harness import Collector, NodeProcess, TestNode, wait_until  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402

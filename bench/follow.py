@@ -5,7 +5,7 @@ Run:  bash bench/run follow.py     (or, in the venv: python bench/follow.py)
 
 In one run, on mu 0.3 and mu 0.8 (roller_contact), the figure-eight (Gerono's lemniscate,
 2 m x 1 m) and a square of right-angle corners, with pose feedback from ground_truth (a
-motion capture) and from odom, three ways (mecanum_base.follow_demo.MODES): (i) the
+motion capture) and from odom, three ways (mecanum_base.tools.follow_demo.MODES): (i) the
 traction-aware follower, (ii) the same follower on a constant-speed timed path with the same
 planned lap time, (iii) open loop (feedforward only). Real processes (mecanum_sim owning the
 clock at --speed times real time, mecanum_driver, mecanum_follow); the errors are the
@@ -18,8 +18,8 @@ import os
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-from mecanum_base import follow_demo  # noqa: E402
-from mecanum_base.harness import NodeProcess  # noqa: E402
+from mecanum_base.tools import follow_demo  # noqa: E402
+from mecanum_base.tools.harness import NodeProcess  # noqa: E402
 import rclpy  # noqa: E402
 from report import header  # noqa: E402
 

@@ -24,8 +24,8 @@ import time
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 from geometry_msgs.msg import Twist  # noqa: E402
-from mecanum_base.harness import NodeProcess, ros_env, TestNode, wait_until  # noqa: E402
-from mecanum_base.ros_runtime import make_executor  # noqa: E402
+from mecanum_base.ros.runtime import make_executor  # noqa: E402
+from mecanum_base.tools.harness import NodeProcess, ros_env, TestNode, wait_until  # noqa: E402
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from report import header  # noqa: E402

@@ -2,11 +2,11 @@
 The floor for bench/latency.py: a bare rclpy relay.
 
 A subscription on `relay_in` that republishes each std_msgs/Float64MultiArray on
-`relay_out`, spun exactly as the package's nodes are (mecanum_base.ros_runtime.spin), so
+`relay_out`, spun exactly as the package's nodes are (mecanum_base.ros.runtime.spin), so
 the difference between it and the driver is the driver's own work.
 """
 
-from mecanum_base.ros_runtime import main_for
+from mecanum_base.ros.runtime import main_for
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 

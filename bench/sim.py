@@ -8,7 +8,7 @@ Run:  bash bench/run sim.py     (or, in the venv: python bench/sim.py)
   product) and on its general path (one step at a time), against a plain loop of the same
   step with RK4 in place of the exact discretization, in the same run. The real-time
   multiple is at physics_rate 1 kHz.
-- The demo path (mecanum_base.demo.PATH, each segment's twist a step of the setpoints, no
+- The demo path (mecanum_base.tools.demo.PATH, each segment's twist a step of the setpoints, no
   limits) at 1 kHz: each dynamics_model's SimulatedBase, roller_contact on the default
   floor (mu 0.8) and on the demo's slippery one (mu 0.3), against the paper model and the
   plain RK4 loop; with the share of steps that took the general path (a contact sliding or
@@ -19,7 +19,7 @@ Run:  bash bench/run sim.py     (or, in the venv: python bench/sim.py)
   against the publish ceiling (this file run with --ceiling: a bare rclpy publisher of the
   same messages per period, typed) and today's node (BASELINE, from git), same run; and for
   reference the same bare publisher sending the messages as serialized bytes, refilled as
-  the node refills them (--ceiling-bytes: mecanum_base.wire), what the node's publishing
+  the node refills them (--ceiling-bytes: mecanum_base.io.wire), what the node's publishing
   costs without its physics. And at real
   time, the interval between wheel_states (p50, p99, max), today's node against the new.
 Results go to bench/results_sim.md.
@@ -37,14 +37,14 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 from builtin_interfaces.msg import Time as TimeMsg  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from mecanum_base.demo import PATH  # noqa: E402
-from mecanum_base.harness import (Collector, diagnostics, NodeProcess, ros_env,  # noqa: E402
-                                  TestNode)
-from mecanum_base.kinematics import MecanumKinematics  # noqa: E402
-from mecanum_base.odometry import Odometry  # noqa: E402
-from mecanum_base.ros_common import stamp_to_sec  # noqa: E402
-from mecanum_base.simulated_base import SimulatedBase  # noqa: E402
-from mecanum_base.wire import ClockWire, JointStateWire, OdometryWire  # noqa: E402
+from mecanum_base.core.kinematics import MecanumKinematics  # noqa: E402
+from mecanum_base.core.odometry import Odometry  # noqa: E402
+from mecanum_base.io.wire import ClockWire, JointStateWire, OdometryWire  # noqa: E402
+from mecanum_base.physics.simulated_base import SimulatedBase  # noqa: E402
+from mecanum_base.ros.reporting import stamp_to_sec  # noqa: E402
+from mecanum_base.tools.demo import PATH  # noqa: E402
+from mecanum_base.tools.harness import (Collector, diagnostics, NodeProcess, ros_env,  # noqa: E402
+                                        TestNode)
 from nav_msgs.msg import Odometry as OdometryMsg  # noqa: E402
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
@@ -181,7 +181,7 @@ def _ceiling_main(seconds, serialized=False):
     Per 10 ms feedback period, as fast as it can: a Clock, a JointState of four joints and
     an Odometry, each refilled and published as plain rclpy code does (default, checked
     message fields); no physics, no executor. The bench counts its /clock as the node's.
-    serialized: the same three messages as bytes instead, refilled from mecanum_base.wire
+    serialized: the same three messages as bytes instead, refilled from mecanum_base.io.wire
     and published raw, as mecanum_sim publishes them.
     """
     rclpy.init()
@@ -223,7 +223,7 @@ class DemoCommands:
     """
     Wheel commands along the demo path, by the simulated time on /clock.
 
-    Subscribed to /clock in the bench's test node: at each segment of mecanum_base.demo.PATH
+    Subscribed to /clock in the bench's test node: at each segment of mecanum_base.tools.demo.PATH
     (again and again) one command, the segment's wheel speeds (the sim's command_timeout is
     off in these runs, so one command per segment holds). Returns nothing; counts /clock.
     """
@@ -478,7 +478,7 @@ def main():
         'fields, no physics) with the same reader of /clock (best effort, depth 1, the newest '
         'taken every %g ms: see the notes); for reference the same bare '
         'publisher sending the three messages as serialized bytes, refilled per period from '
-        "mecanum_base.wire as the node does (what the node's publishing costs without its "
+        "mecanum_base.io.wire as the node does (what the node's publishing costs without its "
         'physics); and the old node (commit %s, typed messages, run from git beside the new '
         'one). Same run, the best of %d interleaved rounds:' % (
             CLOCK_POLL * 1e3, BASELINE, NODE_ROUNDS),
@@ -495,7 +495,8 @@ def main():
         for label, _ in NODE_MODELS] + [
         '',
         'The bound: at real_time_factor 0 the node steps its physics in a process of its own '
-        '(mecanum_base.fleet_process), a few feedback periods ahead, while it publishes the '
+        '(mecanum_base.physics.fleet_process), a few feedback periods ahead, while it publishes '
+        'the '
         'last ones as serialized bytes, as the bytes row does: on two cores it reaches at '
         'most the slower of the two, min(P, R), P the real-time multiple of the pure model on '
         'the demo path (above), R the bytes row: a fraction min(P, R) / C of the ceiling. The '
@@ -556,7 +557,7 @@ NOTES = [
     '(rclpy.serialization.serialize_message of the three alone: 18 us; the same three '
     'published as bytes: 3.8 us, in a tight loop), and filling the messages in Python. '
     "The publish call holds the GIL, so this time adds to the physics'.",
-    '- Changed: each feedback message is kept as its CDR bytes (mecanum_base.wire: laid out '
+    '- Changed: each feedback message is kept as its CDR bytes (mecanum_base.io.wire: laid out '
     'once from its frame ids and joint names, again only when those change), refilled per '
     'period with struct.pack_into at fixed offsets (the stamp, the joint values, the pose '
     'and twist) and published as bytes, which rclpy sends as they are. What subscribers '
@@ -589,7 +590,8 @@ NOTES = [
     'TimeSource: best effort, depth 1), the newest message every %g ms: 0.1-0.2 of a '
     'core. The ceiling reads the same.' % (CLOCK_POLL * 1e3),
     '- Changed: at real_time_factor 0 (owning /clock, on more than one core) mecanum_sim '
-    'moves its fleet into a spawned worker process (mecanum_base.fleet_process) that steps '
+    'moves its fleet into a spawned worker process (mecanum_base.physics.fleet_process) that '
+    'steps '
     'it in batches of 16 feedback periods, at most 3 batches ahead of what the node has '
     "published, and sends each period back as float64 bytes: bit for bit the fleet's "
     '(test_fleet_process, and test_sim at the node). Commands and parameters go with the '

@@ -7,7 +7,7 @@ A fleet of simulated bases in one mecanum_sim, and one mecanum_driver per base.
 
 Base robot1's topics are /robot1/cmd_vel, /robot1/odom, /robot1/ground_truth, its frames
 robot1/odom and robot1/base_link; one /clock for all (use_sim_time:=true, the default).
-What it starts is mecanum_base.launch_plan.fleet_plan; needs a ROS 2 install (the launch
+What it starts is mecanum_base.tools.launch_plan.fleet_plan; needs a ROS 2 install (the launch
 and launch_ros packages); see docs/launch.md.
 """
 
@@ -18,7 +18,7 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
-from mecanum_base.launch_plan import fleet_plan, parameter_files
+from mecanum_base.tools.launch_plan import fleet_plan, parameter_files
 
 ARGUMENTS = (
     ('count', '2', 'number of bases, named robot1 ... robot<count> (unless robots is given)'),

@@ -6,8 +6,8 @@ Draw the base from above: frame, wheel numbers and joint names, rollers, a and b
 
 Frame: ROS base_link (REP 103), x forward (up the page), y left, z out of the page, yaw
 counter-clockwise. Everything drawn comes from the package: the geometry and the joint names
-are the schema's defaults (mecanum_base/params.py); the rollers come from the inverse
-kinematics J (mecanum_base/kinematics.py, paper eq. 4-7 mapped to ROS). Wheel i at (x_i, y_i)
+are the schema's defaults (mecanum_base/core/params.py); the rollers come from the inverse
+kinematics J (mecanum_base/core/kinematics.py, paper eq. 4-7 mapped to ROS). Wheel i at (x_i, y_i)
 takes w_i = (vx + s_i vy + (s_i x_i - y_i) wz) / r: the roller touching the floor lets the
 wheel slide freely across its own axis, which lies along (1, s_i), with s_i = r J[i][1]. The
 script checks that J's rotation column agrees with these positions, so the figure cannot
@@ -21,8 +21,8 @@ import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 
-from mecanum_base.kinematics import MecanumKinematics  # noqa: E402
-from mecanum_base.params import BY_NAME  # noqa: E402
+from mecanum_base.core.kinematics import MecanumKinematics  # noqa: E402
+from mecanum_base.core.params import BY_NAME  # noqa: E402
 
 NAMES = ('front-right', 'front-left', 'rear-left', 'rear-right')
 

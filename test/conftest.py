@@ -24,7 +24,7 @@ def rclpy_context():
 @pytest.fixture
 def test_node(rclpy_context):
     """A fresh rclpy node of the test process, spinning in a thread."""
-    from mecanum_base.harness import TestNode
+    from mecanum_base.tools.harness import TestNode
     node = TestNode('mecanum_test_%d' % next(_namespaces))
     yield node
     node.close()
@@ -44,7 +44,7 @@ def namespace(request):
 @pytest.fixture
 def launch():
     """Start installed nodes by name, with namespace= and params=; all stop after the test."""
-    from mecanum_base.harness import NodeProcess
+    from mecanum_base.tools.harness import NodeProcess
     started = []
 
     def start(executable, **kwargs):

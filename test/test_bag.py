@@ -1,9 +1,10 @@
-"""Recordings (mecanum_base.bag): an MCAP written as rosbag2 does, read back field by field."""
+"""Recordings (mecanum_base.io.bag): an MCAP written as rosbag2 does, read back field by field."""
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist
 from mcap.reader import make_reader
-from mecanum_base import bag
+from mecanum_base.io import bag
+from mecanum_base.ros.recorder import write_message
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -35,7 +36,7 @@ def test_round_trip(tmp_path):
     writer = bag.BagWriter(path)
     sent = _messages()
     for i, (topic, msg) in enumerate(sent * 3):
-        writer.write_ros(topic, msg, 1_000_000_000 + i)
+        write_message(writer, topic, msg, 1_000_000_000 + i)
     writer.close()
     assert bag.topics(path) == {topic: bag.type_name(type(msg)) for topic, msg in sent}
     got = list(bag.read(path))
@@ -62,7 +63,7 @@ def test_file_is_a_rosbag2_mcap(tmp_path):
     path = str(tmp_path / 'run.mcap')
     writer = bag.BagWriter(path)
     for topic, msg in _messages():
-        writer.write_ros(topic, msg, 5)
+        write_message(writer, topic, msg, 5)
     writer.close()
     with open(path, 'rb') as f:
         reader = make_reader(f)

@@ -16,10 +16,12 @@ import subprocess
 import time
 
 from geometry_msgs.msg import PoseStamped, Twist
-from mecanum_base import bag, params
-from mecanum_base.demo import PATH
-from mecanum_base.harness import LIB_DIR, ros_env, wait_until
-from mecanum_base.ros_common import stamp_to_sec
+from mecanum_base.core import params
+from mecanum_base.io import bag
+from mecanum_base.ros.recorder import run_topics, write_message
+from mecanum_base.ros.reporting import stamp_to_sec
+from mecanum_base.tools.demo import PATH
+from mecanum_base.tools.harness import LIB_DIR, ros_env, wait_until
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -48,19 +50,19 @@ def write_bag(path, run, joints=JOINTS, reference='/r/ground_truth', ref_type=Od
     for ti, qi in zip(t, q):
         js = JointState(name=list(joints), position=[float(v) for v in qi])
         js.header.stamp.sec, js.header.stamp.nanosec = divmod(int(ti), 1_000_000_000)
-        writer.write_ros(ns + '/wheel_states', js, int(ti))
+        write_message(writer, ns + '/wheel_states', js, int(ti))
     for ti, (x, y, yaw) in zip(rt, ref) if reference else ():
         msg = ref_type()
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(ti), 1_000_000_000)
         pose = msg.pose.pose if ref_type is Odometry else msg.pose
         pose.position.x, pose.position.y = float(x), float(y)
         pose.orientation.z, pose.orientation.w = np.sin(yaw / 2), np.cos(yaw / 2)
-        writer.write_ros(reference, msg, int(ti))
+        write_message(writer, reference, msg, int(ti))
     start = 0
     for _, seconds, twist in routine:
         cmd = Twist()
         cmd.linear.x, cmd.linear.y, cmd.angular.z = twist
-        writer.write_ros(ns + '/cmd_vel', cmd, start)
+        write_message(writer, ns + '/cmd_vel', cmd, start)
         start += int(seconds * 1e9)
     if own:
         writer.close()
@@ -114,8 +116,8 @@ def test_offline_bad_recording_is_refused_with_exit_1_and_no_file(tmp_path, case
         path.write_text('not an mcap file\n')
     elif case == 'wrong_reference_type':
         writer = bag.BagWriter(str(path))
-        writer.write_ros('/r/wheel_states', JointState(name=JOINTS, position=[0.0] * 4), 1)
-        writer.write_ros('/r/ground_truth', Twist(), 1)
+        write_message(writer, '/r/wheel_states', JointState(name=JOINTS, position=[0.0] * 4), 1)
+        write_message(writer, '/r/ground_truth', Twist(), 1)
         writer.close()
     out = tmp_path / 'out.yaml'
     code, text = calibrate('--bag', path, '--output', out)
@@ -284,7 +286,7 @@ def test_demo_records_every_topic_and_the_calibrator_reads_it(tmp_path, namespac
     recorded = bag.topics(str(record))
     ns = namespace + '/p'  # the demo's one run, 'paper', in a namespace of its initial
     expected = {ns + '/' + name if not name.startswith('/') else name: bag.type_name(c)
-                for name, c in bag.run_topics()}
+                for name, c in run_topics()}
     assert recorded == expected
     counts = {}
     for topic, _, _, _ in bag.read(str(record)):
@@ -364,7 +366,8 @@ def test_a_fit_that_does_not_explain_the_run_writes_nothing_unless_forced(tmp_pa
 
 
 def test_the_params_file_counts_only_the_drivers_sections(tmp_path):
-    from mecanum_base.calibrate_fit import load_overrides, section_matches
+    from mecanum_base.io.param_files import section_matches
+    from mecanum_base.nodes.calibrate import load_overrides
     for key, node, yes in (('/**', '/a/mecanum_driver', True),
                            ('mecanum_driver', '/mecanum_driver', True),
                            ('/a/mecanum_driver', '/a/mecanum_driver', True),

@@ -1,5 +1,5 @@
 """
-The least-squares fit of the calibrated kinematics (mecanum_base.calibration).
+The least-squares fit of the calibrated kinematics (mecanum_base.calibration.fit).
 
 On runs made here: a routine of straight, sideways, rotation and square segments, the
 wheels' angles from the true factors' inverse kinematics, the reference from the true
@@ -8,10 +8,10 @@ factors' forward kinematics integrated as the driver's odometry does.
 
 import math
 
-from mecanum_base import calibration
-from mecanum_base.calibration import CalibrationError, fit, Run
-from mecanum_base.kinematics import MecanumKinematics
-from mecanum_base.odometry import Odometry
+from mecanum_base.calibration import fit as calibration
+from mecanum_base.calibration.fit import CalibrationError, fit, Run
+from mecanum_base.core.kinematics import MecanumKinematics
+from mecanum_base.core.odometry import Odometry
 import numpy as np
 import pytest
 
@@ -209,7 +209,7 @@ def test_segments_from_commands():
 
 def test_parameter_file_is_the_drivers():
     yaml = pytest.importorskip('yaml')
-    from mecanum_base import params
+    from mecanum_base.core import params
     result = fit(Run(*make_run()), R, A, B)
     doc = yaml.safe_load(calibration.parameter_file(result, 'a test'))
     values = doc['/**']['ros__parameters']
@@ -306,7 +306,7 @@ def test_slip_with_the_fitted_factors_not_the_starting_ones():
 # The live routine, with the time passed in ------------------------------------------------
 
 def test_the_routine_steps_by_the_time_given_and_cuts_segments_on_the_wheels_timeline():
-    from mecanum_base.calibration_routine import Routine, routine
+    from mecanum_base.calibration.routine import Routine, routine
     steps = routine(0.2, 0.5, 0.4, math.pi, pause=1.0)
     assert [s[0] for s in steps[:4]] == ['stop', 'straight', 'stop', 'straight']
     r = Routine(steps)

@@ -1,5 +1,5 @@
 """
-The watchdog on the ROS clock (mecanum_base.clock_watch), with both clocks passed in.
+The watchdog on the ROS clock (mecanum_base.core.clock_watch), with both clocks passed in.
 
 The driver calls it every WATCH_PERIOD_NS of steady time; these tests do the same with
 invented clocks, so each case (no /clock at all, a /clock that stops, one that runs fast,
@@ -8,7 +8,7 @@ slow or jumps) is deterministic.
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from mecanum_base.clock_watch import ClockWatch, WATCH_PERIOD_NS
+from mecanum_base.core.clock_watch import ClockWatch, WATCH_PERIOD_NS
 import pytest
 
 MS = 1_000_000

@@ -1,5 +1,5 @@
 """
-The driver's command path (mecanum_base.command), with the time passed in.
+The driver's command path (mecanum_base.core.command), with the time passed in.
 
 Each fault a deterministic test. The wheel speeds are the inverse kinematics (paper eq. 4-7) of the
 twist, so they must equal MecanumKinematics.inverse to rounding (a few ulps).
@@ -9,9 +9,9 @@ import math
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from mecanum_base.command import CommandPath
-from mecanum_base.kinematics import MecanumKinematics
-from mecanum_base.limits import TwistLimiter
+from mecanum_base.core.command import CommandPath
+from mecanum_base.core.kinematics import MecanumKinematics
+from mecanum_base.core.limits import TwistLimiter
 import numpy as np
 import pytest
 

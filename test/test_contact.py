@@ -8,10 +8,11 @@ contact.py's matrices, and bounded by the time step's error where the step has o
 import math
 
 from hypothesis import assume, given, settings, strategies as st
-from mecanum_base.contact import BodyModel, GRAVITY, MAX_CONDITION, solve_box
-from mecanum_base.kinematics import MecanumKinematics
-from mecanum_base.params import BY_NAME, combination_refusals, SIM
-from mecanum_base.simulated_base import SimulatedBase
+from mecanum_base.core.kinematics import MecanumKinematics
+from mecanum_base.core.params import BY_NAME, SIM
+from mecanum_base.physics.checks import combination_refusals
+from mecanum_base.physics.contact import BodyModel, GRAVITY, MAX_CONDITION, solve_box
+from mecanum_base.physics.simulated_base import SimulatedBase
 import numpy as np
 import pytest
 

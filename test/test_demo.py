@@ -15,7 +15,7 @@ import signal
 import subprocess
 import time
 
-from mecanum_base.harness import LIB_DIR, ros_env, wait_until
+from mecanum_base.tools.harness import LIB_DIR, ros_env, wait_until
 
 DEMO = os.path.join(LIB_DIR, 'mecanum_demo')
 SEGMENTS = ('forward', 'sideways', 'rotation', 'combined')

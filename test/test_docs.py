@@ -8,7 +8,7 @@ key of their /diagnostics, every watched topic and every kind of bad input: none
 from the page, none on the page that the code does not have. The bad-input kinds come from
 the running node (each counted from 0) and from the code that counts them (the `.bad('kind'`
 calls, read from the source). The same for the parameters refused only together: every
-check across parameters (params.COMBINATIONS) of each node, named as its refusal names
+check across parameters (checks.COMBINATIONS) of each node, named as its refusal names
 them, and nothing else. The README names every module in its layout and every
 executable. README.md and docs/*.md link to nothing outside the repository, every relative
 link and picture resolves (anchors included), and no issue numbers are quoted; the LICENSE is
@@ -22,9 +22,10 @@ import re
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from mecanum_base import params
-from mecanum_base.harness import wait_until
-from mecanum_base.ros_common import _PARAMETER_SERVICES
+from mecanum_base.core import params
+from mecanum_base.physics import checks
+from mecanum_base.ros.reporting import _PARAMETER_SERVICES
+from mecanum_base.tools.harness import wait_until
 import pytest
 
 ROOT = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
@@ -181,9 +182,9 @@ def executables():
 
 
 def module_source(entry):
-    """Return the source of an executable's module ('mecanum_base.driver_node:main')."""
-    module = entry.split(':')[0].split('.')[-1]
-    return read(os.path.join(PACKAGE, module + '.py'))
+    """Return the source of an executable's module ('mecanum_base.nodes.driver:main')."""
+    module = entry.split(':')[0].split('.')
+    return read(os.path.join(ROOT, *module) + '.py')
 
 
 def nodes():
@@ -214,13 +215,16 @@ def test_every_executable_is_documented_and_every_documented_one_exists():
         assert '`%s`' % name in readme, 'the README does not name %s' % name
 
 
-def test_the_readme_layout_names_every_module():
+def test_the_readme_layout_names_every_folder_and_module():
     layout = sections(read(os.path.join(ROOT, 'README.md')))['Layout']
-    for path in sorted(glob.glob(os.path.join(PACKAGE, '*.py'))):
-        name = os.path.basename(path)
-        if name != '__init__.py':
-            assert re.search(r'`(mecanum_base/)?%s`' % re.escape(name), layout), \
-                'the README layout does not name %s' % name
+    for path in sorted(glob.glob(os.path.join(PACKAGE, '*', '__init__.py'))):
+        folder = os.path.basename(os.path.dirname(path))
+        assert '`mecanum_base/%s/`' % folder in layout, \
+            'the README layout does not name the folder %s' % folder
+    for path in sorted(glob.glob(os.path.join(PACKAGE, '*', '*.py'))):
+        name = os.path.relpath(path, PACKAGE)
+        if not name.endswith('__init__.py'):
+            assert '`%s`' % name in layout, 'the README layout does not name %s' % name
 
 
 def test_every_combination_refusal_is_documented_and_every_documented_one_exists():
@@ -229,7 +233,7 @@ def test_every_combination_refusal_is_documented_and_every_documented_one_exists
     assert rows, 'docs/interface.md Refusals: no table of the combinations'
     for word in words.values():
         # the names as the refusal words them: 'parameter a, b: (1, 2) refused, ...'
-        refused = {', '.join(names) for names, _ in params.combinations(word)}
+        refused = {', '.join(names) for names, _ in checks.combinations(word)}
         documented = {code(r['parameters']) for r in rows
                       if word in node_words(r['node'], set(words.values()))}
         assert refused == documented, (
@@ -237,8 +241,8 @@ def test_every_combination_refusal_is_documented_and_every_documented_one_exists
                 word, sorted(refused - documented), sorted(documented - refused)))
     assert all(r['refused when'] for r in rows)
     # every check of the schema is some node's
-    assert {names for names, _ in params.COMBINATIONS} == {
-        names for word in words.values() for names, _ in params.combinations(word)}
+    assert {names for names, _ in checks.COMBINATIONS} == {
+        names for word in words.values() for names, _ in checks.combinations(word)}
 
 
 # The nodes, run ---------------------------------------------------------------------------
@@ -266,7 +270,7 @@ def running(rclpy_context):
     node clock, so that what either mode has is seen. Returns {word: {'pub', 'sub', 'srv':
     {name: [types]}, 'keys': {'node', 'topics': {keys}}}}, the union over its runs.
     """
-    from mecanum_base.harness import NodeProcess, TestNode
+    from mecanum_base.tools.harness import NodeProcess, TestNode
     ns = '/docs_%d' % os.getpid()
     test_node = TestNode('docs_check_%d' % os.getpid())
     diag = test_node.collect(DiagnosticArray, '/diagnostics', 1000)

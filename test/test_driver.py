@@ -16,10 +16,10 @@ import time
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
-from mecanum_base.harness import diagnostics, NodeProcess, TestNode, wait_until
-from mecanum_base.kinematics import MecanumKinematics, NULL_DIRECTION
-from mecanum_base.params import BY_NAME
-from mecanum_base.ros_common import stamp_to_sec
+from mecanum_base.core.kinematics import MecanumKinematics, NULL_DIRECTION
+from mecanum_base.core.params import BY_NAME
+from mecanum_base.ros.reporting import stamp_to_sec
+from mecanum_base.tools.harness import diagnostics, NodeProcess, TestNode, wait_until
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -515,8 +515,8 @@ def test_sim_time_driver_has_no_ros_timer_and_spins_the_events_executor(rclpy_co
     message; a node on sim time with such a timer spins the SingleThreadedExecutor (the
     EventsExecutor would run it twice at a step of /clock now and then).
     """
-    from mecanum_base.driver_node import MecanumDriver
-    from mecanum_base.ros_runtime import EventsExecutor, make_executor
+    from mecanum_base.nodes.driver import MecanumDriver
+    from mecanum_base.ros.runtime import EventsExecutor, make_executor
     from rclpy.clock import ClockType
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter

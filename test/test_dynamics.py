@@ -3,9 +3,9 @@
 import math
 
 from hypothesis import example, given, settings, strategies as st
-from mecanum_base.dynamics import expm, kinetic_energy, mass_matrix, WheelDynamics
-from mecanum_base.kinematics import MecanumKinematics, NULL_DIRECTION
-from mecanum_base.simulated_base import SimulatedBase
+from mecanum_base.core.kinematics import MecanumKinematics, NULL_DIRECTION
+from mecanum_base.physics.paper import expm, kinetic_energy, mass_matrix, WheelDynamics
+from mecanum_base.physics.simulated_base import SimulatedBase
 import numpy as np
 import pytest
 

@@ -13,8 +13,8 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Twist
-from mecanum_base.harness import diagnostics, NodeProcess, wait_until
-from mecanum_base.params import BY_NAME
+from mecanum_base.core.params import BY_NAME
+from mecanum_base.tools.harness import diagnostics, NodeProcess, wait_until
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -51,7 +51,7 @@ def test_zero_command_on_exit(driver, sig):
 
 def test_zero_command_on_node_destruction(test_node, namespace):
     """A driver destroyed in its process (not by a signal) sends the zero command too."""
-    from mecanum_base.driver_node import MecanumDriver
+    from mecanum_base.nodes.driver import MecanumDriver
     from std_msgs.msg import Float64MultiArray
     wheels = test_node.collect(Float64MultiArray, namespace + '/wheel_commands')
     d = MecanumDriver(namespace=namespace)

@@ -1,5 +1,5 @@
 """
-The driver's feedback path (mecanum_base.feedback), with the time passed in.
+The driver's feedback path (mecanum_base.core.feedback), with the time passed in.
 
 Each fault of a real base a deterministic test.
 
@@ -13,8 +13,8 @@ import random
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from mecanum_base.feedback import FeedbackPath, RESET_SLACK, Sample
-from mecanum_base.kinematics import MecanumKinematics, NULL_DIRECTION
+from mecanum_base.core.feedback import FeedbackPath, RESET_SLACK, Sample
+from mecanum_base.core.kinematics import MecanumKinematics, NULL_DIRECTION
 import numpy as np
 import pytest
 from test_odometry import angle_diff, closed_form, EPS, step_tol

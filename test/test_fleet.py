@@ -19,18 +19,19 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
 from hypothesis import assume, given, HealthCheck, settings
 from hypothesis import strategies as st
-from mecanum_base import params
-from mecanum_base.clock_watch import ClockWatch
-from mecanum_base.demo import PATH
-from mecanum_base.fleet import (_Batch, _Fixed, _in_order, _Rolling, Fleet, MIN_BATCH,
-                                PER_ROBOT, SHARED)
-from mecanum_base.harness import CONFIG, diagnostics, LIB_DIR, SHARE_DIR, wait_until
-from mecanum_base.kinematics import MecanumKinematics
-from mecanum_base.launch_plan import fleet_plan, parameter_files, robot_names, Start
-from mecanum_base.odometry import yaw_of_quaternion
-from mecanum_base.params import BY_NAME, combination_refusals, SIM
-from mecanum_base.ros_common import stamp_to_sec
-from mecanum_base.simulated_base import SimulatedBase
+from mecanum_base.core import params
+from mecanum_base.core.clock_watch import ClockWatch
+from mecanum_base.core.kinematics import MecanumKinematics
+from mecanum_base.core.odometry import yaw_of_quaternion
+from mecanum_base.core.params import BY_NAME, SIM
+from mecanum_base.physics.checks import combination_refusals
+from mecanum_base.physics.fleet import (_Batch, _Fixed, _in_order, _Rolling, Fleet, MIN_BATCH,
+                                        PER_ROBOT, SHARED)
+from mecanum_base.physics.simulated_base import SimulatedBase
+from mecanum_base.ros.reporting import stamp_to_sec
+from mecanum_base.tools.demo import PATH
+from mecanum_base.tools.harness import CONFIG, diagnostics, LIB_DIR, SHARE_DIR, wait_until
+from mecanum_base.tools.launch_plan import fleet_plan, parameter_files, robot_names, Start
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest

@@ -13,8 +13,8 @@ however fast the worker runs.
 import os
 import signal
 
-from mecanum_base.fleet import Fleet
-from mecanum_base.fleet_process import FleetProcess, WorkerError
+from mecanum_base.physics.fleet import Fleet
+from mecanum_base.physics.fleet_process import FleetProcess, WorkerError
 import numpy as np
 import pytest
 

@@ -10,11 +10,11 @@ resolution.
 import math
 
 from hypothesis import given, settings, strategies as st
-from mecanum_base.follow import (ACCELERATION, Bounds, clean, Follower, PathError, plan, Pose,
-                                 retime, TRACTION, WHEEL_SPEED)
-from mecanum_base.kinematics import MecanumKinematics
-from mecanum_base.odometry import Odometry
-from mecanum_base.traction import GRAVITY, Traction
+from mecanum_base.core.kinematics import MecanumKinematics
+from mecanum_base.core.odometry import Odometry
+from mecanum_base.follow.follower import (ACCELERATION, Bounds, clean, Follower, PathError, plan,
+                                          Pose, retime, TRACTION, WHEEL_SPEED)
+from mecanum_base.follow.traction import GRAVITY, Traction
 import numpy as np
 import pytest
 
@@ -130,7 +130,7 @@ def test_schedules_keep_every_bound(points, mu, vmax, amax):
     s = plan(pts, bounds, 0.02)
     _check(s, bounds)
     # the accelerations: each interval's (u, x) inside the rows at its start
-    from mecanum_base.follow import _Grid, _rows
+    from mecanum_base.follow.follower import _Grid, _rows
     grid = _Grid(pts, K, 0.02)
     x_vel, _, Am, Bm, Cm, _ = _rows(grid, bounds)
     x = s.v0 ** 2
@@ -271,7 +271,7 @@ def test_the_smoothed_reference_starts_and_ends_at_rest_and_keeps_traction():
     assert worst < 1.05
     # it stays near the path: a mean of the points of an arc lies inside its chord, at most
     # the sagitta L^2 / (8 R) off, L <= top speed x w, R >= 1 m (the tips)
-    from mecanum_base.follow_demo import cross_track
+    from mecanum_base.tools.follow_demo import cross_track
     dense = lemniscate(8000)[:, :2]
     off = cross_track([(r.x, r.y) for r in refs], dense)
     assert np.max(off) <= (s.top_speed * w) ** 2 / (8 * 1.0)

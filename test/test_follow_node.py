@@ -11,8 +11,8 @@ import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, Twist
-from mecanum_base.harness import Collector, diagnostics, wait_until
-from mecanum_base.params import BY_NAME
+from mecanum_base.core.params import BY_NAME
+from mecanum_base.tools.harness import Collector, diagnostics, wait_until
 from nav_msgs.msg import Odometry, Path
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile

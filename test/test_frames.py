@@ -1,8 +1,8 @@
 """Frame ids (mecanum_base/frames.py): tf_frame_prefix, odom_frame_id, base_frame_id."""
 
 from hypothesis import given, strategies as st
-from mecanum_base import params
-from mecanum_base.frames import frame_ids, with_prefix
+from mecanum_base.core import params
+from mecanum_base.core.frames import frame_ids, with_prefix
 import pytest
 
 DEFAULTS = {p.name: p.default for p in params.SCHEMA}

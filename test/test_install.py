@@ -13,7 +13,7 @@ import signal
 import subprocess
 import sys
 
-from mecanum_base.harness import ros_env
+from mecanum_base.tools.harness import ros_env
 import pytest
 
 PKG = 'mecanum_base'
@@ -137,7 +137,7 @@ def test_colcon_build_layout_and_run(tmp_path, test_node, namespace):
     assert where.stdout.decode().startswith(site[0])
     # the harness and the demo find the installed files there too (the ament index)
     found = subprocess.run(
-        [sys.executable, '-c', 'from mecanum_base import demo, harness\n'
+        [sys.executable, '-c', 'from mecanum_base.tools import demo, harness\n'
          'print(harness.LIB_DIR); print(harness.CONFIG); print(demo.config_file())'],
         env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     assert found.returncode == 0, found.stdout.decode(errors='replace')

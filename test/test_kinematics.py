@@ -4,16 +4,16 @@ Kinematics against the paper, in the paper's own frame, through the one frame ma
 The paper ("Mathematical Modeling of Omnidirectional Mobile Robot") has x to the RIGHT and
 y FORWARD; the package works in the ROS frame (x forward, y left). The paper-frame matrices
 below are written from the paper's equations (eq. 4-7 and eq. 9), the independent
-reference; everything else comes from mecanum_base.kinematics.
+reference; everything else comes from mecanum_base.core.kinematics.
 """
 
 import math
 
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
-from mecanum_base.kinematics import (desaturate, MecanumKinematics, NULL_DIRECTION,
-                                     paper_to_ros, ros_to_paper)
-from mecanum_base.params import SCALE_RANGE
+from mecanum_base.core.kinematics import (desaturate, MecanumKinematics, NULL_DIRECTION,
+                                          paper_to_ros, ros_to_paper)
+from mecanum_base.core.params import SCALE_RANGE
 import numpy as np
 import pytest
 

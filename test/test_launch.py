@@ -16,9 +16,9 @@ import time
 import xml.etree.ElementTree as ElementTree
 
 from geometry_msgs.msg import Twist
-from mecanum_base import params
-from mecanum_base.frames import with_prefix
-from mecanum_base.harness import CONFIG, LIB_DIR, SHARE_DIR
+from mecanum_base.core import params
+from mecanum_base.core.frames import with_prefix
+from mecanum_base.tools.harness import CONFIG, LIB_DIR, SHARE_DIR
 from nav_msgs.msg import Odometry
 import pytest
 from rosgraph_msgs.msg import Clock

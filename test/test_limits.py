@@ -4,7 +4,7 @@ import math
 
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
-from mecanum_base.limits import TwistLimiter
+from mecanum_base.core.limits import TwistLimiter
 import numpy as np
 import pytest
 

@@ -11,7 +11,7 @@ import math
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from mecanum_base.odometry import Odometry, se2_exp, wrap_angle
+from mecanum_base.core.odometry import Odometry, se2_exp, wrap_angle
 import numpy as np
 import pytest
 

@@ -5,10 +5,10 @@ import os
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from mecanum_base import params
-from mecanum_base.kinematics import desaturate, MecanumKinematics
-from mecanum_base.limits import TwistLimiter
-from mecanum_base.odometry import Odometry
+from mecanum_base.core import params
+from mecanum_base.core.kinematics import desaturate, MecanumKinematics
+from mecanum_base.core.limits import TwistLimiter
+from mecanum_base.core.odometry import Odometry
 import numpy as np
 import pytest
 

@@ -13,8 +13,8 @@ import subprocess
 import sys
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from mecanum_base import bag
-from mecanum_base.harness import diagnostics, LIB_DIR, ros_env, wait_until
+from mecanum_base.io import bag
+from mecanum_base.tools.harness import diagnostics, LIB_DIR, ros_env, wait_until
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -187,14 +187,15 @@ def test_a_recording_is_in_log_time_order_with_rosbag2_metadata(tmp_path):
 SHORT_DEMO = """
 import sys
 import rclpy
-from mecanum_base import bag, demo
+from mecanum_base.ros.recorder import Recorder
+from mecanum_base.tools import demo
 demo.PATH = (('forward', 1.0, (0.2, 0.0, 0.0)), ('stop', 0.5, (0.0, 0.0, 0.0)))
 
 class Opts:
     namespace, speed, encoder_ticks = '/mecanum_demo_rec', 4.0, 0
 
 rclpy.init()
-recorder = bag.Recorder(sys.argv[1])
+recorder = Recorder(sys.argv[1])
 for label in ('a run', 'b run'):
     demo.run(label, {}, {}, Opts, recorder).destroy_node()
 recorder.close()

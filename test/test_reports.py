@@ -12,8 +12,8 @@ import os
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
-from mecanum_base.harness import diagnostics, wait_until
-from mecanum_base.params import BY_NAME, DRIVER, for_node, range_text, refusal, SIM
+from mecanum_base.core.params import BY_NAME, DRIVER, for_node, range_text, refusal, SIM
+from mecanum_base.tools.harness import diagnostics, wait_until
 from nav_msgs.msg import Odometry
 import pytest
 from rcl_interfaces.srv import DescribeParameters

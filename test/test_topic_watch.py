@@ -1,6 +1,6 @@
 """TopicWatch, the pure part of the graph checks: rules, counts, throttled lines."""
 
-from mecanum_base.topic_watch import NS_PER_S, Rule, TopicWatch
+from mecanum_base.core.topic_watch import NS_PER_S, Rule, TopicWatch
 
 TWIST = 'geometry_msgs/msg/Twist'
 STAMPED = 'geometry_msgs/msg/TwistStamped'

@@ -9,9 +9,9 @@ Rolling resistance, which the polytope leaves out, moves the bound by c_rr / mu 
 import math
 
 from hypothesis import given, settings, strategies as st
-from mecanum_base.contact import BodyModel, GRAVITY
-from mecanum_base.params import BY_NAME
-from mecanum_base.traction import com_acceleration, Traction
+from mecanum_base.core.params import BY_NAME
+from mecanum_base.follow.traction import com_acceleration, Traction
+from mecanum_base.physics.contact import BodyModel, GRAVITY
 import numpy as np
 import pytest
 

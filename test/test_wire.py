@@ -1,5 +1,5 @@
 """
-The serialized feedback messages (mecanum_base.wire) against rclpy's own serialization.
+The serialized feedback messages (mecanum_base.io.wire) against rclpy's own serialization.
 
 For any frame ids and joint names (empty, of lengths that move the alignment of what
 follows, non-ASCII: their UTF-8 bytes) and any values, the bytes a wire object gives equal
@@ -14,8 +14,8 @@ import struct
 from builtin_interfaces.msg import Time
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from mecanum_base.stamps import set_stamp
-from mecanum_base.wire import ClockWire, ENCAPSULATION, JointStateWire, OdometryWire
+from mecanum_base.core.stamps import set_stamp
+from mecanum_base.io.wire import ClockWire, ENCAPSULATION, JointStateWire, OdometryWire
 from nav_msgs.msg import Odometry
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message

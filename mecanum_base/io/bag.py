@@ -8,13 +8,13 @@ the `offered_qos_profiles` rosbag2 reads, and the messages as rclpy serializes t
 with its encapsulation header). `ros2 bag info FILE.mcap`, Foxglove and `read` open it.
 
 Writing needs the message's .msg files (share/<pkg>/msg/, installed with every ROS message
-package, found through the ament index) and, for ROS messages, rclpy; reading needs only the
-PyPI `mcap` and `mcap-ros2-support` packages (the package's requirements), no ROS.
+package, found through the ament index) and the messages serialized (ros/recorder.py does it
+with rclpy, and records a running graph); reading needs only the PyPI `mcap` and
+`mcap-ros2-support` packages (the package's requirements), no ROS.
 """
 
 import os
 
-from .stamps import NS_PER_S
 
 _PRIMITIVES = frozenset((
     'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
@@ -140,11 +140,6 @@ class BagWriter:
         self._topics[topic][1] += 1
         self.count += 1
 
-    def write_ros(self, topic, msg, t_ns):
-        """Add one rclpy message on topic, published at t_ns."""
-        from rclpy.serialization import serialize_message
-        self.write(topic, type_name(type(msg)), serialize_message(msg), t_ns)
-
     def metadata(self):
         """Return rosbag2's metadata of the file as written so far (metadata.yaml's content)."""
         import yaml
@@ -181,76 +176,6 @@ class BagWriter:
             self._file = None
 
 
-class Recorder:
-    """
-    Record topics of a running graph into one MCAP file, from nodes' raw subscriptions.
-
-    Each attach() is a run on a clock of its own (a sim's, which starts near 0): its messages
-    are logged at the time they came on that clock, laid after the runs before it (its
-    clock's zero at the end of the previous run, rounded up to the next second). The offset
-    of each run is in the bag's rosbag2 metadata (custom_data, `mecanum_base.run_offset_ns.
-    <node namespace>`). A message that comes before the run's clock has started (sim time,
-    no /clock yet) has no time on it and is not recorded: counted in `skipped`. The times
-    written never go back (a message handled late is logged at the last time written), so
-    the file is in log-time order.
-    """
-
-    def __init__(self, path):
-        self.writer = BagWriter(path)
-        self.skipped = 0
-        self._offset_ns = 0
-        self._last_ns = 0
-
-    def attach(self, node, topics, depth=100):
-        """
-        Record topics [(name, message class)] through node: a run on the node's clock.
-
-        The names resolve in the node's namespace.
-        """
-        from rclpy.qos import QoSProfile
-        w = self.writer
-        if w.last_ns is not None:  # after the runs before, on a whole second
-            self._offset_ns = -(-(w.last_ns + 1) // NS_PER_S) * NS_PER_S
-        w.custom_data['mecanum_base.run_offset_ns.%s' % (node.get_namespace() or '/')] = \
-            str(self._offset_ns)
-        for topic, msg_class in topics:
-            node.create_subscription(
-                msg_class, topic,
-                self._callback(node, node.resolve_topic_name(topic), type_name(msg_class),
-                               self._offset_ns),
-                QoSProfile(depth=depth), raw=True)
-
-    def _callback(self, node, topic, msg_type, offset_ns):
-        clock = node.get_clock()
-
-        def on_message(data):
-            if self.writer is None:
-                return
-            now = clock.now().nanoseconds
-            if now == 0:
-                self.skipped += 1
-                return
-            self.write(topic, msg_type, data, now + offset_ns)
-        return on_message
-
-    def write(self, topic, msg_type, data, t_ns):
-        """Add one serialized message at t_ns, or at the last time written if that is later."""
-        self._last_ns = max(self._last_ns, int(t_ns))
-        self.writer.write(topic, msg_type, data, self._last_ns)
-
-    def write_ros(self, topic, msg, t_ns):
-        """Add one rclpy message at t_ns (as write)."""
-        from rclpy.serialization import serialize_message
-        self.write(topic, type_name(type(msg)), serialize_message(msg), t_ns)
-
-    def close(self):
-        """Close the file and return its BagWriter; what comes later is not recorded."""
-        writer, self.writer = self.writer, None
-        if writer is not None:
-            writer.close()
-        return writer
-
-
 def topics(path):
     """Return the topics of a recording, {name: type}."""
     from mcap.reader import make_reader
@@ -275,26 +200,3 @@ def read(path, wanted=None):
         for schema, channel, message, decoded in reader.iter_decoded_messages(
                 topics=wanted, log_time_order=True):
             yield channel.topic, schema.name, message.log_time, decoded
-
-
-def run_topics():
-    """
-    List the topics of a run of the driver on the sim, [(name, message class)].
-
-    cmd_vel, wheel_commands, wheel_states, odom, ground_truth (relative: the namespace
-    moves them), /diagnostics, and /tf where tf2_msgs is installed.
-    """
-    from diagnostic_msgs.msg import DiagnosticArray
-    from geometry_msgs.msg import Twist
-    from nav_msgs.msg import Odometry
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
-    found = [('cmd_vel', Twist), ('wheel_commands', Float64MultiArray),
-             ('wheel_states', JointState), ('odom', Odometry), ('ground_truth', Odometry),
-             ('/diagnostics', DiagnosticArray)]
-    try:
-        from tf2_msgs.msg import TFMessage
-        found.append(('/tf', TFMessage))
-    except ImportError:
-        pass
-    return found

@@ -18,8 +18,8 @@ the interval integrated on the arc (odometry.Odometry, SE(2) exponential).
 
 import math
 
-from .joints import joint_indices
-from .odometry import Odometry
+from mecanum_base.core.joints import joint_indices
+from mecanum_base.core.odometry import Odometry
 
 # Feedback of wheels turning this many times max_wheel_speed is not believed: absurd
 # speeds are dropped; positions that moved this fast are an encoder reset.

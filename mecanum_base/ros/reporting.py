@@ -1,8 +1,8 @@
 """
 rclpy glue for what the nodes report: bad input, diagnostics, the ROS graph, the start-up line.
 
-Parameters are declared in ros_params.py; executors, signals and main() are in
-ros_runtime.py.
+Parameters are declared in ros/parameters.py; executors, signals and main() are in
+ros/runtime.py.
 """
 
 from collections import Counter
@@ -11,11 +11,10 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
+from mecanum_base.core.stamps import stamp_ns
+from mecanum_base.core.topic_watch import Rule, TopicWatch
+from mecanum_base.io.bag import type_name
 from rclpy.clock import Clock, ClockType
-
-from .bag import type_name
-from .stamps import stamp_ns
-from .topic_watch import Rule, TopicWatch
 
 
 class BadInput:

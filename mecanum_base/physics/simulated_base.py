@@ -28,13 +28,13 @@ give the same result to rounding.
 
 import math
 
+from mecanum_base.core.kinematics import MecanumKinematics
+from mecanum_base.core.odometry import Odometry
+from mecanum_base.core.params import BY_NAME, for_node, SIM
+from mecanum_base.physics.checks import combination_refusals
+from mecanum_base.physics.contact import BodyModel
+from mecanum_base.physics.paper import mass_matrix, WheelDynamics
 import numpy as np
-
-from .contact import BodyModel
-from .dynamics import mass_matrix, WheelDynamics
-from .kinematics import MecanumKinematics
-from .odometry import Odometry
-from .params import BY_NAME, combination_refusals, for_node, SIM
 
 # The model's parameters: the sim's part of the schema, less what only its node uses.
 PI, TWO_PI = math.pi, 2.0 * math.pi  # odometry.wrap_angle's

@@ -4,11 +4,18 @@ mecanum_calibrate, live: drive the routine with the driver running, then fit.
 The geometry and the joint names are the running driver's (its parameter service: the node
 that takes cmd_vel, or --driver), the parameter files only overriding them, so a calibration
 never starts from another geometry than the one the driver integrates. The routine is
-calibration_routine.Routine, given the node clock's time; the wait for the graph counts the
+calibration/routine.py's Routine, given the node clock's time; the wait for the graph counts the
 steady clock's. Frames: ROS (REP 103/105).
 """
 
 from geometry_msgs.msg import PoseStamped, Twist
+from mecanum_base.calibration.fit import CalibrationError
+from mecanum_base.calibration.report import describe, GEOMETRY, geometry_of, Samples
+from mecanum_base.calibration.routine import Routine, routine
+from mecanum_base.core.stamps import NS_PER_S
+from mecanum_base.io.messages import ODOMETRY, POSE_STAMPED, reference_pose
+from mecanum_base.nodes.calibrate import load_overrides
+from mecanum_base.ros.recorder import Recorder
 from nav_msgs.msg import Odometry
 from rcl_interfaces.srv import GetParameters
 from rclpy.clock import Clock, ClockType
@@ -16,13 +23,6 @@ from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
-
-from . import bag
-from .calibrate_fit import (describe, GEOMETRY, geometry_of, load_overrides, ODOMETRY,
-                            POSE_STAMPED, Samples)
-from .calibration import CalibrationError
-from .calibration_routine import Routine, routine
-from .stamps import NS_PER_S
 
 
 class Calibrator(Node):
@@ -41,7 +41,7 @@ class Calibrator(Node):
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.started_ns = self.steady.now().nanoseconds  # the wait is in wall time
         self.last_wheel_ns = None
-        self.recorder = bag.Recorder(opts.record) if opts.record else None
+        self.recorder = Recorder(opts.record) if opts.record else None
         self.cmd_pub = self.create_publisher(Twist, opts.cmd_vel, 10)
         self.create_subscription(JointState, opts.wheel_states, self._on_wheels,
                                  QoSProfile(depth=1000))
@@ -79,7 +79,8 @@ class Calibrator(Node):
     def _on_reference(self, msg):
         if self.samples is None:
             return
-        self.samples.add_reference(self.ref_type, msg, self._now_ns())
+        self.samples.add_reference(msg.header.stamp, reference_pose(self.ref_type, msg),
+                                   self._now_ns())
         self._record(self.reference, msg)
 
     def _publish(self, twist):
@@ -202,11 +203,11 @@ class Calibrator(Node):
 
 def live(opts, files, ros_args):
     """Drive the routine with the driver running, then fit. Returns the exit code."""
+    from mecanum_base.calibration.report import fit_and_report
+    from mecanum_base.ros.runtime import spin
     import rclpy
     from rclpy.signals import SignalHandlerOptions
     from rclpy.task import Future
-    from .calibrate_fit import fit_and_report
-    from .ros_runtime import spin
     try:
         rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as e:  # noqa: B902 (rcl's parse errors come as RCLError, not exported)

@@ -15,23 +15,22 @@ import os
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from mecanum_base.core.clock_watch import ClockWatch
+from mecanum_base.core.frames import frame_ids
+from mecanum_base.core.params import SIM
+from mecanum_base.core.stamps import set_stamp
+from mecanum_base.io.wire import ClockWire, JointStateWire, OdometryWire
+from mecanum_base.physics.fleet import Fleet, PER_ROBOT, SHARED
+from mecanum_base.physics.fleet_process import FleetProcess
+from mecanum_base.ros.parameters import declare_schema
+from mecanum_base.ros.reporting import BadInput, diagnostic_status, sole_publisher, started
+from mecanum_base.ros.runtime import main_for
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-
-from .clock_watch import ClockWatch
-from .fleet import Fleet, PER_ROBOT, SHARED
-from .fleet_process import FleetProcess
-from .frames import frame_ids
-from .params import SIM
-from .ros_common import BadInput, diagnostic_status, sole_publisher, started
-from .ros_params import declare_schema
-from .ros_runtime import main_for
-from .stamps import set_stamp
-from .wire import ClockWire, JointStateWire, OdometryWire
 
 _CHUNK = 0.02  # longest a tick computes before the executor gets to run [wall s]
 _WATCH_PERIOD = 0.05  # how often the steady watchdog looks at the node clock [wall s]
@@ -139,7 +138,7 @@ class MecanumSim(Node):
 
     @staticmethod
     def _scopes(values):
-        """Each robot's own values, `<robot>.<parameter>` (ros_params.declare_schema)."""
+        """Each robot's own values, `<robot>.<parameter>` (ros/parameters.py: declare_schema)."""
         return {name: _OWN for name in values['robots']}
 
     # Parameters ------------------------------------------------------------------------

@@ -9,22 +9,21 @@ import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from mecanum_base.core.kinematics import MecanumKinematics
+from mecanum_base.core.params import FOLLOW
+from mecanum_base.core.stamps import set_stamp, stamp_ns
+from mecanum_base.follow import follower as follow
+from mecanum_base.follow.follower import Bounds, Follower, PathError, Pose
+from mecanum_base.follow.traction import Traction
+from mecanum_base.io.messages import ODOMETRY, POSE_STAMPED, reference_pose
+from mecanum_base.ros.parameters import declare_schema
+from mecanum_base.ros.reporting import BadInput, diagnostic_status, sole_publisher, started
+from mecanum_base.ros.runtime import main_for
 from nav_msgs.msg import Odometry, Path
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
-
-from . import follow
-from .calibrate_fit import ODOMETRY, POSE_STAMPED, reference_pose
-from .follow import Bounds, Follower, PathError, Pose
-from .kinematics import MecanumKinematics
-from .params import FOLLOW
-from .ros_common import BadInput, diagnostic_status, sole_publisher, started
-from .ros_params import declare_schema
-from .ros_runtime import main_for
-from .stamps import set_stamp, stamp_ns
-from .traction import Traction
 
 _AXES = ('linear.x', 'linear.y', 'angular.z')
 # Every kind of bad input, all counted in /diagnostics from the start (0 until one comes).

@@ -7,7 +7,7 @@ the segments are cut on the wheels' timeline (the stamps of the wheel_states tak
 the fit's windows and the report's segments are the same instants.
 """
 
-from .stamps import NS_PER_S
+from mecanum_base.core.stamps import NS_PER_S
 
 
 def routine(speed, turn_speed, size, angle, pause=1.0):

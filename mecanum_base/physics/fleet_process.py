@@ -30,9 +30,8 @@ import pickle
 import signal
 import traceback
 
+from mecanum_base.physics.fleet import Counts, Feedback
 import numpy as np
-
-from .fleet import Counts, Feedback
 
 _ROWS, _FLEET, _ERROR = b'R', b'F', b'E'  # what the worker sends, its first byte
 PER_ROBOT = 4 + 4 + 4 + 3 + 3  # q, qd, u, pose (x, y, yaw), twist (vx, vy, wz)

@@ -18,19 +18,18 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
+from mecanum_base.core.kinematics import MecanumKinematics
+from mecanum_base.core.odometry import yaw_of_quaternion
+from mecanum_base.core.params import BY_NAME
+from mecanum_base.core.stamps import set_stamp
+from mecanum_base.follow.follower import Bounds, plan
+from mecanum_base.follow.traction import Traction
 from nav_msgs.msg import Odometry, Path
 import numpy as np
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
 from rclpy.time import Time
-
-from .follow import Bounds, plan
-from .kinematics import MecanumKinematics
-from .odometry import yaw_of_quaternion
-from .params import BY_NAME
-from .stamps import set_stamp
-from .traction import Traction
 
 MODES = (('i', 'traction-aware'), ('ii', 'constant speed, same lap'), ('iii', 'open loop'))
 GRIPPY = 10.0  # (ii)'s belief about the floor: the timing is left as it is
@@ -291,8 +290,8 @@ def plot(results, path):
     print('wrote', path)
 
 
-MODULES = {'mecanum_sim': 'sim_node', 'mecanum_driver': 'driver_node',
-           'mecanum_follow': 'follow_node'}
+MODULES = {'mecanum_sim': 'nodes.sim', 'mecanum_driver': 'nodes.driver',
+           'mecanum_follow': 'nodes.follow'}
 
 
 def run_case(case, mu, speed, start, namespace):
@@ -302,7 +301,7 @@ def run_case(case, mu, speed, start, namespace):
     start(executable, namespace, params) starts a node process and returns something with
     stop(); the three are stopped when the run ends.
     """
-    from .ros_runtime import spin
+    from mecanum_base.ros.runtime import spin
     label, path_name, mode, feedback, points, stamps, planned = case
     sim, driver, follower = node_parameters(mode, feedback, mu, speed)
     procs = [start('mecanum_sim', namespace, sim), start('mecanum_driver', namespace, driver),

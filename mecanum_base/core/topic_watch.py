@@ -2,7 +2,7 @@
 Who else writes on a node's topics: checks of the ROS graph's publishers. Pure Python.
 
 No frames here: this looks at the graph, not at motion. The rclpy glue
-(ros_common.TopicWatcher) reads once a second the type of every publisher on the watched
+(ros/reporting.py: TopicWatcher) reads once a second the type of every publisher on the watched
 topics and hands them to TopicWatch.update with the time; TopicWatch says what is wrong,
 which lines to log (a warning when a problem appears or changes, repeated every period while
 it lasts, an info when it is gone) and what to count in /diagnostics.
@@ -15,7 +15,7 @@ connects the two, and both sides stay silent).
 
 from dataclasses import dataclass
 
-from .stamps import NS_PER_S
+from mecanum_base.core.stamps import NS_PER_S
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,18 @@ import math
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TransformStamped, Twist, TwistStamped
+from mecanum_base.core.clock_watch import ClockWatch, WATCH_PERIOD_NS
+from mecanum_base.core.command import CommandPath
+from mecanum_base.core.feedback import FeedbackPath, Sample
+from mecanum_base.core.frames import frame_ids
+from mecanum_base.core.kinematics import MecanumKinematics
+from mecanum_base.core.limits import TwistLimiter
+from mecanum_base.core.params import DRIVER
+from mecanum_base.core.stamps import set_stamp, stamp_ns
+from mecanum_base.ros.parameters import declare_schema
+from mecanum_base.ros.reporting import (BadInput, cmd_vel_rule, diagnostic_status, sole_publisher,
+                                        started)
+from mecanum_base.ros.runtime import main_for
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
@@ -13,18 +25,6 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
-
-from .clock_watch import ClockWatch, WATCH_PERIOD_NS
-from .command import CommandPath
-from .feedback import FeedbackPath, Sample
-from .frames import frame_ids
-from .kinematics import MecanumKinematics
-from .limits import TwistLimiter
-from .params import DRIVER
-from .ros_common import BadInput, cmd_vel_rule, diagnostic_status, sole_publisher, started
-from .ros_params import declare_schema
-from .ros_runtime import main_for
-from .stamps import set_stamp, stamp_ns
 
 try:  # tf2_msgs is not on PyPI: publish /tf only where it is installed
     from tf2_msgs.msg import TFMessage
@@ -55,7 +55,7 @@ class MecanumDriver(Node):
         # The steady clock: the watchdog on the ROS clock, and the status, run on it.
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         # On sim time the ROS clock moves only at each /clock: the stream and the timeout are
-        # polled there (CommandPath.poll), with no timer of the ROS clock (see ros_runtime).
+        # polled there (CommandPath.poll), with no timer of the ROS clock (see ros/runtime.py).
         self.clock_stepped = bool(self.get_parameter('use_sim_time').value)
         self._configure(declare_schema(self, DRIVER, self._configure))
         if self.clock_stepped:  # called as each /clock moves the node clock, either way

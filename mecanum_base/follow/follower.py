@@ -40,11 +40,10 @@ from collections import namedtuple
 from dataclasses import dataclass
 import math
 
+from mecanum_base.core.kinematics import MecanumKinematics
+from mecanum_base.core.odometry import wrap_angle
+from mecanum_base.follow.traction import Traction
 import numpy as np
-
-from .kinematics import MecanumKinematics
-from .odometry import wrap_angle
-from .traction import Traction
 
 # The bounds, by the name the node reports.
 WHEEL_SPEED, VELOCITY, ACCELERATION, TRACTION, TIMING = (

@@ -24,6 +24,13 @@ import sys
 
 from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
 from geometry_msgs.msg import Twist
+from mecanum_base.core.kinematics import MecanumKinematics
+from mecanum_base.core.odometry import wrap_angle, yaw_of_quaternion
+from mecanum_base.core.params import BY_NAME, DYNAMICS_MODELS
+from mecanum_base.core.stamps import stamp_ns
+from mecanum_base.io import bag
+from mecanum_base.ros.recorder import Recorder, run_topics
+from mecanum_base.ros.runtime import spin
 from nav_msgs.msg import Odometry
 import rclpy
 from rclpy.node import Node
@@ -32,13 +39,6 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
-
-from . import bag
-from .kinematics import MecanumKinematics
-from .odometry import wrap_angle, yaw_of_quaternion
-from .params import BY_NAME, DYNAMICS_MODELS
-from .ros_runtime import spin
-from .stamps import stamp_ns
 
 # (name, duration s, ROS-frame twist vx, vy, wz). Paper frame in brackets.
 PATH = (
@@ -267,7 +267,7 @@ def run(label, sim_params, driver_params, opts, recorder=None):
     """
     Drive the path once: sim and driver with these parameters; returns the Demo node.
 
-    With a bag.Recorder, every topic of the run goes into its recording.
+    With a Recorder, every topic of the run goes into its recording.
     """
     ns = opts.namespace.rstrip('/') + '/' + ''.join(c for c in label if c.isalpha())[:1]
     # The timeouts count simulated seconds: at --speed S a hiccup of the wall clock is S times
@@ -282,10 +282,10 @@ def run(label, sim_params, driver_params, opts, recorder=None):
               'cmd_vel_timeout': BY_NAME['cmd_vel_timeout'].default * stretch,
               'feedback_timeout': BY_NAME['feedback_timeout'].default * stretch}
     driver.update(driver_params)
-    procs = [_start('sim_node', ns, sim), _start('driver_node', ns, driver)]
+    procs = [_start('nodes.sim', ns, sim), _start('nodes.driver', ns, driver)]
     demo = Demo(ns, label)
     if recorder is not None:
-        recorder.attach(demo, bag.run_topics())
+        recorder.attach(demo, run_topics())
     try:
         spin(demo, demo.finished)
     finally:
@@ -328,13 +328,14 @@ def main(args=None):
                     help='one run on a floor of this friction_coefficient')
     ap.add_argument('--namespace', default='/mecanum_demo')
     ap.add_argument('--record', metavar='FILE.mcap',
-                    help='record every topic of the runs as a rosbag2 MCAP (mecanum_base.bag)')
+                    help='record every topic of the runs as a rosbag2 MCAP '
+                         '(mecanum_base.ros.recorder)')
     ap.add_argument('--follow', action='store_true',
                     help='instead: the path follower compared three ways on a slippery floor '
-                         '(mecanum_base.follow_demo; about 3 minutes at --speed 1)')
+                         '(mecanum_base.tools.follow_demo; about 3 minutes at --speed 1)')
     opts, ros_args = ap.parse_known_args(args)
     if opts.follow:
-        from . import follow_demo
+        from mecanum_base.tools import follow_demo
         return follow_demo.demo(opts, ros_args, _start)
     if opts.record and bag.missing_mcap():
         print('mecanum_demo: error: --record: %s' % bag.missing_mcap(), file=sys.stderr)
@@ -349,7 +350,7 @@ def main(args=None):
                            ', mu %g' % opts.friction), sim, {}),)
     rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
     demos = []
-    recorder = bag.Recorder(opts.record) if opts.record else None
+    recorder = Recorder(opts.record) if opts.record else None
     try:
         for label, sim_params, driver_params in runs:
             demos.append(run(label, sim_params, driver_params, opts, recorder))

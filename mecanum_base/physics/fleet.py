@@ -30,9 +30,8 @@ tests hold the arrays to it).
 from collections import namedtuple
 import math
 
+from mecanum_base.physics.simulated_base import NAMES, SimulatedBase
 import numpy as np
-
-from .simulated_base import NAMES, SimulatedBase
 
 SHARED = ('physics_rate', 'feedback_rate')
 # Fewer bases in a mode than this step on their own: an array operation costs about as

@@ -34,12 +34,11 @@ odometry errors of the run are something the factors cannot represent.
 from dataclasses import dataclass
 import math
 
+from mecanum_base.core.joints import joint_indices
+from mecanum_base.core.kinematics import MecanumKinematics
+from mecanum_base.core.odometry import Odometry, wrap_angle
+from mecanum_base.core.params import SCALE_RANGE
 import numpy as np
-
-from .joints import joint_indices
-from .kinematics import MecanumKinematics
-from .odometry import Odometry, wrap_angle
-from .params import SCALE_RANGE
 
 # What a run must hold to determine the factors (each a refusal below).
 MIN_DURATION = 5.0         # s of wheel data inside the reference's span

@@ -23,7 +23,7 @@ publishes the wheels and, in open loop, hands the twist on to the odometry
 from collections import namedtuple
 import math
 
-from .kinematics import desaturate
+from mecanum_base.core.kinematics import desaturate
 
 ZERO = (0.0, 0.0, 0.0)
 # A finite twist this large could overflow the wheel speeds (1e308 * (1/r)): it is taken

@@ -33,7 +33,7 @@ serialize_message's at every byte but padding, and deserialize to the same messa
 import math
 import struct
 
-from .stamps import NS_PER_S
+from mecanum_base.core.stamps import NS_PER_S
 
 ENCAPSULATION = b'\x00\x01\x00\x00'  # CDR, little endian, no options
 _STAMP = struct.Struct('<iI')  # builtin_interfaces/Time: int32 sec, uint32 nanosec

@@ -9,11 +9,11 @@ know (a typo) is warned about, naming it.
 
 from array import array
 
+from mecanum_base.core.params import BY_NAME, for_node, refusal
+from mecanum_base.physics.checks import combination_refusals, combinations
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 from rclpy.parameter import Parameter
-
-from .params import BY_NAME, combination_refusals, combinations, for_node, refusal
 
 _READ_ONLY = ('use_stamped_cmd_vel', 'publish_clock', 'robots', 'initial_pose', 'pose_topic')
 
