@@ -1,13 +1,27 @@
-"""Recordings (mecanum_base.io.bag): an MCAP written as rosbag2 does, read back field by field."""
+"""
+Recordings (mecanum_base.io.bag): an MCAP written as rosbag2 does, read back field by field.
+
+And the recorder (mecanum_base.ros.recorder) on a loaded machine: what the publishers sent is
+in the file, or counted as lost, exactly.
+"""
+
+import os
+import signal
+import subprocess
+import sys
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, Twist
 from mcap.reader import make_reader
+from mecanum_base.core.params import BY_NAME
 from mecanum_base.io import bag
 from mecanum_base.ros.recorder import write_message
+from mecanum_base.tools.harness import ros_env
 from nav_msgs.msg import Odometry
+import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+import yaml
 
 
 def _messages():
@@ -84,3 +98,79 @@ def test_message_definition_of_nested_arrays():
     assert [line for line in text.splitlines() if line.startswith('MSG: ')] == [
         'MSG: std_msgs/msg/Header', 'MSG: diagnostic_msgs/msg/DiagnosticStatus',
         'MSG: builtin_interfaces/msg/Time', 'MSG: diagnostic_msgs/msg/KeyValue']
+
+
+# One run of the demo at 5 times real time (the sim's feedback at 500 Hz of wall time),
+# recorded as mecanum_demo --record records it.
+RECORD_A_RUN = """
+import sys
+import rclpy
+from mecanum_base.ros.recorder import Recorder
+from mecanum_base.tools import demo
+demo.PATH = (('forward', 4.0, (0.2, 0.0, 0.0)), ('combined', 4.0, (0.1, 0.1, 0.3)),
+             ('stop', 0.5, (0.0, 0.0, 0.0)))
+
+class Opts:
+    namespace, speed, encoder_ticks = sys.argv[2], 5.0, 0
+
+rclpy.init()
+recorder = Recorder(sys.argv[1])
+demo.run('load', {}, {}, Opts, recorder).destroy_node()
+print(recorder.close().describe())
+rclpy.shutdown()
+"""
+
+
+def test_the_recorder_under_two_busy_processes_counts_exactly_what_it_lost(tmp_path, namespace):
+    """
+    Every period's wheel_states and ground_truth of the sim: in the file, or counted lost.
+
+    The sim publishes both once a feedback period, stamped with the period's time, so the
+    stamps say which are missing: as many as the file's metadata says were lost (or left
+    out, received before the run's clock). Two busy processes load the machine's two cores.
+    """
+    path = str(tmp_path / 'load.mcap')
+    busy = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(2)]
+    try:
+        run = subprocess.run([sys.executable, '-c', RECORD_A_RUN, path, namespace],
+                             env=ros_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             text=True, stdin=subprocess.DEVNULL, timeout=240)
+    finally:
+        for p in busy:
+            os.kill(p.pid, signal.SIGKILL)
+            p.wait()
+    assert run.returncode == 0, run.stdout
+    with open(path, 'rb') as f:
+        reader = make_reader(f)
+        log_times = [m.log_time for _, _, m in reader.iter_messages(log_time_order=False)]
+    with open(path, 'rb') as f:
+        summary = make_reader(f).get_summary()
+        f.seek(0)
+        (meta,) = [m for m in make_reader(f).iter_metadata() if m.name == 'rosbag2']
+    assert log_times == sorted(log_times)  # mcap doctor --strict-message-order
+    assert summary.statistics.message_count == len(log_times)
+    info = yaml.safe_load(meta.metadata['serialized_metadata'])
+    custom = info['custom_data']
+    period_ns = round(1e9 / BY_NAME['feedback_rate'].default)
+    ns = namespace + '/l'  # the run's namespace: its label's initial
+    stamps = {}
+    for topic, _, _, msg in bag.read(path, [ns + '/wheel_states', ns + '/ground_truth']):
+        stamps.setdefault(topic, []).append(msg.header.stamp.sec * 10**9
+                                            + msg.header.stamp.nanosec)
+    report = []
+    for topic in (ns + '/wheel_states', ns + '/ground_truth'):
+        periods = [round(t / period_ns) for t in stamps[topic]]
+        assert periods == sorted(set(periods)), topic  # once each, in order
+        missing = periods[-1] - len(periods)  # of the periods 1 .. the last one recorded
+        lost = int(custom['mecanum_base.lost.' + topic])
+        left_out = int(custom.get('mecanum_base.left_out.' + topic, 0))
+        report.append('%s: %d recorded, %d missing, %d counted lost, %d left out' % (
+            topic, len(periods), missing, lost, left_out))
+        assert lost + left_out == missing, (report, run.stdout)
+    print('; '.join(report))
+    assert ('lost %s' % custom['mecanum_base.lost'] if custom['mecanum_base.lost'] != '0'
+            else 'none lost') in run.stdout, run.stdout
+    rosbags = pytest.importorskip('rosbags.highlevel')  # an independent reader
+    from pathlib import Path
+    with rosbags.AnyReader([Path(path)]) as r:
+        assert [t for _, t, _ in r.messages()] == log_times

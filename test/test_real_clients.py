@@ -167,7 +167,8 @@ def test_a_recording_is_in_log_time_order_with_rosbag2_metadata(tmp_path):
               for t in info['topics_with_message_count']}
     assert sum(counts.values()) == len(messages)
     assert set(counts) == {topic for topic, _, _ in messages}
-    offsets = {k: int(v) for k, v in info['custom_data'].items()}
+    offsets = {k: int(v) for k, v in info['custom_data'].items()
+               if k.startswith('mecanum_base.run_offset_ns.')}
     assert sorted(offsets) == ['mecanum_base.run_offset_ns./mecanum_demo_rec/a',
                                'mecanum_base.run_offset_ns./mecanum_demo_rec/b']
     first, second = sorted(offsets.values())

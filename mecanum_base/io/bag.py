@@ -11,8 +11,30 @@ Writing needs the message's .msg files (share/<pkg>/msg/, installed with every R
 package, found through the ament index) and the messages serialized (ros/recorder.py does it
 with rclpy, and records a running graph); reading needs only the PyPI `mcap` and
 `mcap-ros2-support` packages (the package's requirements), no ROS.
+
+What a recording lost (Sequences, StampGaps, Recording), and on which clock its messages
+came (RunClock): pure too, for ros/recorder.py.
+
+Lost, per topic: the messages its publishers sent that are not in the file. Known in one of
+two ways, by what the recorder is given:
+
+- by publisher sequence numbers (`Sequences`): DDS numbers the messages each publisher
+  writes 1, 2, 3, ... (rmw's message info, `publication_sequence_number`). A gap between two
+  numbers of one publisher is that many messages lost on the way; a first number above 1 is
+  the messages it wrote before the recorder had matched it (discovery: up to seconds). A
+  topic of several publishers (/diagnostics) is told apart by a key of its messages where
+  one is given (the status names: one publisher's), else a number continues the publisher
+  whose last number is the highest below it, and one at or below every last number is a new
+  publisher (a restarted node).
+- by stamps (`StampGaps`): a periodic topic's header stamps (wheel feedback): an interval of
+  k periods is k - 1 messages lost, the period being the median interval.
+
+`RunClock` gives a message the run's time at the instant it was received: the time of the
+last /clock received at or before it (wall nanoseconds of reception, as DDS stamps both).
 """
 
+import bisect
+from dataclasses import dataclass, field
 import os
 
 
@@ -200,3 +222,141 @@ def read(path, wanted=None):
         for schema, channel, message, decoded in reader.iter_decoded_messages(
                 topics=wanted, log_time_order=True):
             yield channel.topic, schema.name, message.log_time, decoded
+
+
+# What a recording lost ------------------------------------------------------------------
+class Sequences:
+    """The publication sequence numbers of one topic, per publisher: what was lost between."""
+
+    def __init__(self):
+        self.lost = 0            # in gaps between two numbers of one publisher
+        self.before_match = 0    # written before the recorder had matched the publisher
+        self._by_key = {}        # key -> last number (keyed publishers)
+        self._lasts = []         # the last numbers of the publishers told apart by number
+
+    def add(self, seq, key=None):
+        """Take one message's publication sequence number (and its publisher's key, if any)."""
+        seq = int(seq)
+        if key is not None:
+            last = self._by_key.get(key)
+            self._by_key[key] = seq
+            self._count(last, seq)
+            return
+        below = [i for i, last in enumerate(self._lasts) if last < seq]
+        if below:
+            i = max(below, key=lambda i: self._lasts[i])
+            last, self._lasts[i] = self._lasts[i], seq
+        else:
+            last = None
+            self._lasts.append(seq)
+        self._count(last, seq)
+
+    def _count(self, last, seq):
+        if last is None or seq <= last:  # a publisher new to us (or restarted)
+            self.before_match += seq - 1
+        else:
+            self.lost += seq - last - 1
+
+    def restart(self):
+        """Forget the publishers (a new run: new processes); the counts stay."""
+        self._by_key.clear()
+        self._lasts.clear()
+
+
+class StampGaps:
+    """The stamps of a periodic topic: the periods missing between them."""
+
+    def __init__(self):
+        self._last = None
+        self._intervals = []
+
+    def add(self, stamp_ns):
+        """Take one message's stamp [ns]; a stamp at or before the last is not an interval."""
+        stamp_ns = int(stamp_ns)
+        if self._last is not None and stamp_ns > self._last:
+            self._intervals.append(stamp_ns - self._last)
+        self._last = stamp_ns if self._last is None else max(self._last, stamp_ns)
+
+    @property
+    def lost(self):
+        """Return the periods missing: an interval of k periods (rounded) is k - 1 of them."""
+        if not self._intervals:
+            return 0
+        period = sorted(self._intervals)[len(self._intervals) // 2]
+        return sum(max(0, round(dt / period) - 1) for dt in self._intervals)
+
+
+class RunClock:
+    """A run's clock as received: its time at each wall instant of reception."""
+
+    def __init__(self):
+        self._received = []   # wall ns of reception, ascending
+        self._times = []      # the run's time then [ns]
+
+    def add(self, received_ns, time_ns):
+        """Take one /clock: its time, received at received_ns (wall)."""
+        i = bisect.bisect_right(self._received, received_ns)
+        self._received.insert(i, received_ns)
+        self._times.insert(i, int(time_ns))
+
+    def at(self, received_ns):
+        """Return the run's time at received_ns: that of the last /clock by then (0: none)."""
+        i = bisect.bisect_right(self._received, received_ns)
+        return self._times[i - 1] if i else 0
+
+    def forget_before(self, received_ns):
+        """Drop the /clocks before the last one at or before received_ns (no longer asked)."""
+        i = bisect.bisect_right(self._received, received_ns) - 1
+        if i > 0:
+            del self._received[:i]
+            del self._times[:i]
+
+
+@dataclass
+class TopicCount:
+    """One topic of a recording: what is in the file and what is not."""
+
+    written: int = 0
+    lost: int = 0           # sent by its publishers, not received (gaps, before matched)
+    left_out: int = 0       # received before the run's clock had started: no time to log
+
+
+@dataclass
+class Recording:
+    """What a recording holds and lost, per topic (name -> TopicCount)."""
+
+    path: str
+    topics: dict = field(default_factory=dict)
+
+    @property
+    def count(self):
+        """Return the messages in the file."""
+        return sum(t.written for t in self.topics.values())
+
+    @property
+    def lost(self):
+        """Return the messages lost, all topics."""
+        return sum(t.lost for t in self.topics.values())
+
+    @property
+    def left_out(self):
+        """Return the messages left out (before a run's clock had started), all topics."""
+        return sum(t.left_out for t in self.topics.values())
+
+    def describe(self):
+        """Word it in one line: 'recorded run.mcap (1234 messages; none lost; ...)'."""
+        lost = ', '.join('%s %d' % (name, t.lost)
+                         for name, t in sorted(self.topics.items()) if t.lost)
+        return 'recorded %s (%d messages; %s; %d that came before a run clock had started ' \
+               'left out)' % (self.path, self.count,
+                              'lost %d: %s' % (self.lost, lost) if lost else 'none lost',
+                              self.left_out)
+
+    def custom_data(self):
+        """Return the counts as rosbag2 metadata (custom_data: str -> str)."""
+        out = {'mecanum_base.lost': str(self.lost), 'mecanum_base.left_out': str(self.left_out)}
+        for name, t in self.topics.items():
+            out['mecanum_base.lost.%s' % name] = str(t.lost)
+            if t.left_out:
+                out['mecanum_base.left_out.%s' % name] = str(t.left_out)
+        return out

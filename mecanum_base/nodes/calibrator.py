@@ -62,9 +62,9 @@ class Calibrator(Node):
     def _now_ns(self):
         return self.get_clock().now().nanoseconds
 
-    def _record(self, topic, msg):
-        if self.recorder is not None:
-            self.recorder.write_ros(topic, msg, self._now_ns())
+    def _record(self, topic, msg, periodic=False):
+        if self.recorder is not None:  # a periodic topic's lost messages: gaps in its stamps
+            self.recorder.write_ros(topic, msg, self._now_ns(), periodic)
 
     def _on_wheels(self, msg):
         if self.samples is None:
@@ -74,14 +74,14 @@ class Calibrator(Node):
         except CalibrationError as e:
             self._fail(str(e))
             return
-        self._record(self.resolve_topic_name(self.opts.wheel_states), msg)
+        self._record(self.resolve_topic_name(self.opts.wheel_states), msg, True)
 
     def _on_reference(self, msg):
         if self.samples is None:
             return
         self.samples.add_reference(msg.header.stamp, reference_pose(self.ref_type, msg),
                                    self._now_ns())
-        self._record(self.reference, msg)
+        self._record(self.reference, msg, True)
 
     def _publish(self, twist):
         msg = Twist()
@@ -223,7 +223,7 @@ def live(opts, files, ros_args):
             print('interrupted: robot stopped, nothing written')
             return 0
         if node.recorder is not None:
-            print('recorded %s (%d messages)' % (opts.record, node.recorder.close().count))
+            print(node.recorder.close().describe())
         return fit_and_report(node.samples, node.geometry, opts, node.routine.segments(),
                               'a live run of %s' % node.driver)
     finally:

@@ -358,8 +358,7 @@ def main(args=None):
                 break  # Ctrl-C or SIGTERM (spin() completes the future with it): no more runs
     finally:
         if recorder is not None:
-            print('recorded %s (%d messages; %d that came before a run clock had started '
-                  'left out)' % (opts.record, recorder.close().count, recorder.skipped))
+            print(recorder.close().describe())
         if len(demos) > 1 or len(runs) > 1:
             table(demos)
         if opts.plot:
