@@ -14,12 +14,18 @@ followed), the order of stamps (stale and repeated samples dropped, a time reset
 then the interval since the last sample: wrapped increments unwrapped, encoder resets
 detected per wheel, gaps and clock jumps, and the forward kinematics (paper eq. 8-11) of
 the interval integrated on the arc (odometry.Odometry, SE(2) exponential).
+
+With an IMU (`imu`), each interval is also compared with it (slip.SlipDetector): while the
+base slides, the pose takes the gyro's rotation and the wheels' displacement less the slide,
+and `slid` adds up how far those corrections moved it (the odometry's covariance model,
+docs/interface.md).
 """
 
 import math
 
 from mecanum_base.core.joints import joint_indices
 from mecanum_base.core.odometry import Odometry
+from mecanum_base.core.slip import SlipDetector
 
 # Feedback of wheels turning this many times max_wheel_speed is not believed: absurd
 # speeds are dropped; positions that moved this fast are an encoder reset.
@@ -83,11 +89,12 @@ class FeedbackPath:
     JOINT_NAMES = 'joint_names'
     ARRAY_LENGTHS = 'array_lengths'
     NOT_FINITE = 'nan_feedback'
+    IMU_NOT_FINITE = 'nan_imu'
     STAMP_NOT_INCREASING = 'stamp_not_increasing'
     STAMP_IN_FUTURE = 'stamp_in_future'
     IMPLAUSIBLE = 'implausible_feedback'
     DROPPED = frozenset((JOINT_NAMES, ARRAY_LENGTHS, NOT_FINITE, STAMP_NOT_INCREASING,
-                         STAMP_IN_FUTURE, IMPLAUSIBLE))
+                         STAMP_IN_FUTURE, IMPLAUSIBLE, IMU_NOT_FINITE))
     ENCODER_RESET = 'encoder_reset'
     FEEDBACK_GAP = 'feedback_gap'
     TIME_RESET = 'time_reset'
@@ -96,25 +103,37 @@ class FeedbackPath:
     HANDLED = frozenset((ENCODER_RESET, FEEDBACK_GAP, TIME_RESET, CLOCK_JUMP, CLOCK_AHEAD))
 
     def __init__(self, kinematics, joint_names, feedback_timeout_ns, max_wheel_speed,
-                 wheel_position_wrap=0.0):
+                 wheel_position_wrap=0.0, imu=False, imu_pose=(0.0, 0.0, 0.0, 0.0)):
         self.pose = Odometry()    # the one pose: this path is its only writer
         self.slip = 0.0
+        self.slid = [0.0, 0.0, 0.0]  # |corrections| of the slides: x, y in odom; yaw
+        self.detector = None
         self.encoder_resets = 0   # wheels found restarted
         self.feedback_gaps = 0
         self.time_resets = 0
         self.clock_jumps = 0      # the feed's stamps jumped forward, the wheels did not
         self.clock_offset_ns = 0  # how far the feed's clock is ahead of ours (followed)
         self.detail = ''          # what was wrong with the last dropped sample
+        self._wheel_twist = (0.0, 0.0, 0.0)  # the wheels' twist of the newest interval
         self.joint_names = None
         self._held = None         # open loop: (t, twist) commanded last
         self.configure(kinematics, joint_names, feedback_timeout_ns, max_wheel_speed,
-                       wheel_position_wrap)
+                       wheel_position_wrap, imu, imu_pose)
 
     def configure(self, kinematics, joint_names, feedback_timeout_ns, max_wheel_speed,
-                  wheel_position_wrap=0.0):
-        """Take new parameters (the pose stays); a new joint mapping starts a new interval."""
+                  wheel_position_wrap=0.0, imu=False, imu_pose=(0.0, 0.0, 0.0, 0.0)):
+        """
+        Take new parameters (the pose stays); a new joint mapping starts a new interval.
+
+        imu: an IMU is expected (its samples are waited for, slip.SlipDetector); imu_pose
+        its pose [x, y, z, yaw] in base_link.
+        """
         self.kinematics = kinematics
         self.feedback_timeout_ns = int(feedback_timeout_ns)
+        if self.detector is None:
+            self.detector = SlipDetector(kinematics, feedback_timeout_ns, imu, imu_pose)
+        else:
+            self.detector.configure(kinematics, feedback_timeout_ns, imu, imu_pose)
         self.max_wheel_speed = max_wheel_speed
         self.wheel_position_wrap = wheel_position_wrap
         names = list(joint_names)
@@ -128,10 +147,41 @@ class FeedbackPath:
         self._t = self._q = self._w = None
         self._behind = None  # (t, q, w) of a sample far behind: a time reset, if confirmed
         self._ahead = None   # (t, lead) of a sample far ahead: the feed's clock, if confirmed
+        self.detector.restart()
 
     def reset_pose(self):
-        """Pose and twist back to zero (the timeline stays)."""
+        """Pose and twist back to zero, and what the slides added (the timeline stays)."""
         self.pose.reset()
+        self.slid = [0.0, 0.0, 0.0]
+
+    def imu(self, sample, now_ns):
+        """
+        Take one IMU sample (slip.ImuSample, stamp 0 = now_ns); None, or a reason dropped.
+
+        Dropped (DROPPED's IMU_NOT_FINITE): a NaN or infinite reading. Intervals the sample
+        completes are compared; while the base slides, their corrections move the pose.
+        """
+        if not math.isfinite(sample.gyro_z + sample.accel_x + sample.accel_y):
+            self.detail = 'imu: a NaN or infinite reading'
+            return self.IMU_NOT_FINITE
+        if not sample.stamp_ns:
+            sample.stamp_ns = now_ns
+        self._correct(self.detector.imu(sample))
+        return None
+
+    def _correct(self, correction):
+        """Move the pose by a slide's correction (base_link), and add it to `slid`."""
+        if correction is None:
+            return
+        pose = self.pose
+        dx, dy, dyaw = correction
+        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+        slid = self.slid
+        slid[0] += abs(c * dx - s * dy)
+        slid[1] += abs(s * dx + c * dy)
+        slid[2] += abs(dyaw)
+        pose.integrate(dx, dy, dyaw)
+        pose.vx, pose.vy, pose.wz = self.detector.twist(*self._wheel_twist)
 
     def update_open_loop(self, twist, t_ns):
         """
@@ -289,6 +339,9 @@ class FeedbackPath:
             return self.NOT_FINITE
         self.slip = self.kinematics.slip(w_end)
         self.pose.update(displacement, twist)
+        self._wheel_twist = twist
+        self._correct(self.detector.wheels(t, twist, displacement[2], self.slip))
+        self.pose.vx, self.pose.vy, self.pose.wz = self.detector.twist(*twist)
         return result
 
     def _clock_jumped(self, q, prev_q, w, prev_w):
