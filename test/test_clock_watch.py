@@ -8,12 +8,13 @@ slow or jumps) is deterministic.
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from mecanum_base.core.clock_watch import ClockWatch, WATCH_PERIOD_NS
+from mecanum_base.core.clock_watch import ClockWatch, WAIT_WARN_NS, WATCH_PERIOD_NS
 import pytest
 
 MS = 1_000_000
 TIMEOUT = 500 * MS  # cmd_vel_timeout
 STEP = WATCH_PERIOD_NS
+STOPPED = 7_000 * MS  # a clock that ran to 7 s, then stopped
 
 
 def run(watch, ros_of, steady_from, steady_to, command_at=()):
@@ -40,11 +41,26 @@ def changes(out):
     return [(t, out[t][0]) for a, t in zip(times, times[1:]) if out[a][0] != out[t][0]]
 
 
-def test_no_clock_at_all_stops_the_command_after_the_timeout():
-    """use_sim_time and no /clock: ROS time 0 all along; one command, its zero on time."""
+def test_no_clock_yet_is_a_wait_not_a_stop():
+    """use_sim_time before the first /clock: ROS time 0 all along, waiting, never stopped."""
+    w = ClockWatch(TIMEOUT)
+    end = WAIT_WARN_NS + 1000 * MS
+    out = run(w, lambda t: 0, 0, end, command_at={10 * STEP})
+    assert not any(s or e for s, e in out.values()) and w.stops == 0
+    assert w.waiting and w.waited_for(end) == pytest.approx(end * 1e-9)
+    assert not w.wait_long(WAIT_WARN_NS) and w.wait_long(WAIT_WARN_NS + 1)
+    w.update(STEP, end + STEP)  # the first /clock
+    assert not w.waiting and w.waited_for(end + STEP) == 0.0 and not w.wait_long(end + STEP)
+    # and from then on a clock like any other: it stops a timeout after its last tick
+    assert not w.update(STEP, end + STEP + TIMEOUT)
+    assert w.update(STEP, end + 2 * STEP + TIMEOUT) and w.stops == 1
+
+
+def test_a_clock_that_stopped_times_the_command_out_on_the_wall():
+    """The sim died: the ROS time stands still; one command, its zero on time."""
     w = ClockWatch(TIMEOUT)
     t_cmd = 10 * STEP
-    out = run(w, lambda t: 0, 0, 3000 * MS, command_at={t_cmd})
+    out = run(w, lambda t: STOPPED, 0, 3000 * MS, command_at={t_cmd})
     stopped = first(out, lambda s, e: s)
     assert stopped == TIMEOUT + STEP and w.stops == 1  # the first call past the timeout
     # expired a timeout of steady time after the command, at the first watch call past it
@@ -100,7 +116,7 @@ def test_a_clock_that_jumps_has_moved():
 def test_a_command_under_a_stopped_clock_holds_a_timeout_of_wall_time():
     """The clock stopped long ago: a new command moves the wheels for cmd_vel_timeout."""
     w = ClockWatch(TIMEOUT)
-    run(w, lambda t: 0, 0, 2000 * MS)
+    run(w, lambda t: STOPPED, 0, 2000 * MS)
     assert w.stopped(2000 * MS) and w.expired(2000 * MS)
     w.command(2000 * MS)
     assert not w.expired(2000 * MS + TIMEOUT)
@@ -110,13 +126,13 @@ def test_a_command_under_a_stopped_clock_holds_a_timeout_of_wall_time():
 def test_without_a_timeout_nothing_stops():
     """cmd_vel_timeout 0 (off): a command holds for ever, the clock is never stopped."""
     w = ClockWatch(0)
-    out = run(w, lambda t: 0, 0, 3000 * MS, command_at={0})
+    out = run(w, lambda t: STOPPED, 0, 3000 * MS, command_at={0})
     assert not any(s or e for s, e in out.values())
 
 
 def test_configure_keeps_the_state():
     w = ClockWatch(TIMEOUT)
-    run(w, lambda t: 0, 0, 1000 * MS)
+    run(w, lambda t: STOPPED, 0, 1000 * MS)
     assert w.stopped(1000 * MS)
     w.configure(2 * TIMEOUT)
     assert w.timeout_ns == 2 * TIMEOUT and w.stops == 1

@@ -8,20 +8,25 @@ messages stamped after a (re)start, never for any message.
 """
 
 import math
+import os
 import signal
 import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Twist
+from mecanum_base.core.clock_watch import WAIT_WARN_NS
 from mecanum_base.core.params import BY_NAME
 from mecanum_base.tools.harness import diagnostics, NodeProcess, wait_until
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray
 import test_driver
 from test_driver import _ns, assert_no_jump, assert_pose, D, KIN, NS_PER_S, PERIOD, play, \
     T0_NS
 from test_odometry import closed_form
+from test_sim import _physics_processes
 
 # the same fixtures as test_driver's: a test node, /diagnostics, drivers of the test's own
 # (on the wall clock, or on the test's /clock)
@@ -149,41 +154,44 @@ def first_zero_after(wheels, m):
     return found()
 
 
-def test_no_clock_at_all_the_command_times_out_on_the_wall_clock(
-        driver, node, namespace, diag):
+def test_a_driver_started_before_its_sim_waits_for_the_first_clock(
+        driver, node, namespace, diag, launch):
     """
-    Time a command out on the wall clock under use_sim_time and no /clock.
+    Before the first /clock a driver on sim time is waiting, not failing; then its sim starts.
 
-    (A sim that died, use_sim_time set by mistake.) One cmd_vel, and its zero within
-    cmd_vel_timeout + 0.1 s of wall time; the status ERROR "clock stopped", at 1 Hz of wall
-    time; recovered by itself when a clock comes.
+    INFO at once, WARN after WAIT_WARN_NS of wall time, never the ERROR "clock stopped";
+    cmd_vel is not taken (bad_input.no_clock), so no wheel is commanded. Then the sim comes
+    (its /clock, remapped with the driver's to the test's namespace): the driver says so and
+    takes cmd_vel.
     """
+    started = time.monotonic()
     d = driver(use_sim_time=True, extra_args=['-r', '/clock:=%s/clock' % namespace])
-    status = diagnostics(diag, d.name, lambda v: v['_level'] == DiagnosticStatus.ERROR)
-    assert status is not None and status['_message'].startswith('clock stopped'), status
+    assert wait_until(lambda: 'waiting for the first /clock' in d.proc.output(), 5.0), \
+        d.proc.output()
+    deadline = started + WAIT_WARN_NS * 1e-9 + 10.0
+    while 'still no /clock' not in d.proc.output() and time.monotonic() < deadline:
+        d.send(0.3, 0.0, 0.0)  # a teleop already running
+        time.sleep(0.1)
+    out = d.proc.output()
+    assert 'still no /clock after 10 s' in out, out
+    assert time.monotonic() - started >= WAIT_WARN_NS * 1e-9  # not before its time
+    waiting = diagnostics(diag, d.name, lambda v: v['bad_input.no_clock'] >= 1 and
+                          v['_message'].startswith('waiting for the first /clock'))
+    assert waiting is not None and waiting['_level'] == DiagnosticStatus.WARN, waiting
+    assert not any(st.level == DiagnosticStatus.ERROR for msg in diag.messages
+                   for st in msg.status if st.name == d.name)
+    assert not any(any(m.data) for m in d.wheels.messages), 'a wheel commanded before /clock'
+    # its sim starts, on the same /clock
+    launch('mecanum_sim', namespace=namespace, params={'publish_clock': True},
+           extra_args=['-r', '/clock:=%s/clock' % namespace])
+    assert wait_until(lambda: 'the first /clock came after' in d.proc.output(), 20.0), \
+        d.proc.output()
     w = KIN.wheel_speeds(0.3, 0.0, 0.0)
-    sent = time.monotonic()
-    d.send(0.3, 0.0, 0.0)
-    m = d.wait_wheels(w)
-    assert m is not None, d.proc.output()
-    zero = first_zero_after(d.wheels, m)
-    assert zero is not None, d.proc.output()
-    assert D['cmd_vel_timeout'] <= zero - sent <= CLOCK_STOP_BOUND, zero - sent
-    assert d.proc.output().count('clock stopped: the ROS clock has not moved') == 1
-    # the status goes on at the steady clock's 1 Hz (three more, all ERROR)
-    n = len(diag)
-    assert wait_until(lambda: sum(1 for msg in diag.messages[n:] for st in msg.status
-                                  if st.name == d.name) >= 3, 5.0)
-    assert all(st.level == DiagnosticStatus.ERROR for msg in diag.messages[n:]
-               for st in msg.status if st.name == d.name)
-    # a clock comes: the driver recovers by itself
-    clock = test_driver.SimClock(node, namespace)
-    assert node.wait_for_subscribers(clock.pub)
-    n = len(diag)
-    assert wait_until(lambda: clock.advance(10_000_000) or any(
-        st.name == d.name and st.level != DiagnosticStatus.ERROR
-        for msg in diag.messages[n:] for st in msg.status), 10.0)
-    assert 'the ROS clock moves again' in d.proc.output()
+    assert wait_until(lambda: d.send(0.3, 0.0, 0.0) or any(
+        np.allclose(m.data, w, rtol=0, atol=1e-9) for m in list(d.wheels.messages)), 10.0)
+    out = d.proc.output()
+    assert 'clock stopped' not in out and '[ERROR]' not in out, out
+    assert out.count('waiting for the first /clock') == 1 and out.count('still no /clock') == 1
 
 
 def test_a_clock_that_stops_stops_the_wheels(clocked):
@@ -358,7 +366,9 @@ def test_a_feed_whose_clock_is_ahead_is_followed_and_reported(driver, node, diag
     assert status is not None and status['_level'] == DiagnosticStatus.WARN, status
     assert abs(status['feedback_clock_offset'] - 3600.0) < 1.0, status  # ours ran on meanwhile
     assert 'ahead of ours' in status['_message'] and status['bad_input.stamp_in_future'] == 1
-    assert "the feed's clock is 3600." in d.proc.output()
+    # (its log line may reach the test's pipe after the status: waited for)
+    assert wait_until(lambda: "the feed's clock is 3600." in d.proc.output(), 5.0), \
+        d.proc.output()
 
 
 def test_a_forward_clock_jump_is_logged_as_one(driver, diag):
@@ -430,3 +440,60 @@ def test_sim_respawned_under_a_moving_base(node, namespace, launch, diag):
         assert math.hypot(dx, dy) <= bound * dt, (dx, dy, dt)
     assert msgs[-1].pose.pose.position.x > after.pose.pose.position.x - 1e-9
     assert BY_NAME['feedback_timeout'].bounds[1] >= params['feedback_timeout']
+
+
+# The sim's physics process killed under a moving base -------------------------------------
+
+def test_the_physics_process_killed_ends_the_sim_and_the_wheels_stop(node, namespace, launch):
+    """
+    SIGKILL the physics process of a sim as fast as it can: one FATAL line, exit code 1.
+
+    A real sim (real_time_factor 0: its physics in a process of its own) and driver, both on
+    the sim's /clock (remapped into the test's namespace), cmd_vel from a node on that clock
+    (one per /clock step, as a sim-time planner's timer gives). The sim's bases end with it:
+    its /clock stops, so the planner's cmd_vel stop too, and the driver's watchdog times the
+    command out on the wall clock: its zero within cmd_vel_timeout + 0.1 s (+ delivery).
+    """
+    remap = ['-r', '/clock:=%s/clock' % namespace]
+    timeout = 1.0  # cmd_vel_timeout [s]: of sim time while it runs, then of the wall's
+    sim = launch('mecanum_sim', namespace=namespace, extra_args=remap,
+                 params={'publish_clock': True, 'real_time_factor': 0.0})
+    launch('mecanum_driver', namespace=namespace, extra_args=remap,
+           params={'use_sim_time': True, 'cmd_vel_timeout': timeout})
+    clock = node.collect(Clock, namespace + '/clock', depth=10)
+    wheels = node.collect(Float64MultiArray, namespace + '/wheel_commands', depth=10000)
+    pub = node.publisher(Twist, namespace + '/cmd_vel')
+    assert node.wait_for_subscribers(pub), sim.output()
+    cmd = Twist()
+    cmd.linear.x = 0.3
+
+    def planner():
+        """Publish a cmd_vel if the clock moved since the last call (a sim-time timer)."""
+        if len(clock):
+            clock.clear()
+            pub.publish(cmd)
+
+    assert wait_until(lambda: planner() or any(any(m.data) for m in list(wheels.messages)),
+                      30.0), sim.output()
+    (physics,) = _physics_processes(sim.proc.pid)
+    os.kill(physics, signal.SIGKILL)
+    killed = time.monotonic()
+    deadline = killed + 10.0
+    while sim.alive() and time.monotonic() < deadline:
+        planner()
+        time.sleep(0.01)
+    assert not sim.alive(), sim.output()
+    assert sim.proc.returncode == 1, sim.output()
+    out = sim.output()
+    assert 'Traceback' not in out and out.count('[FATAL]') == 1, out
+    assert 'the physics process died' in out, out
+    # the driver's zero: after the last cmd_vel, within the wall's timeout
+    assert wait_until(lambda: wheels.last is not None and not any(wheels.last.data),
+                      timeout + 3.0), [m.data for m in wheels.messages[-5:]]
+    with wheels.cond:
+        zero = next(t for m, t in zip(wheels.messages, wheels.times)
+                    if t > killed and not any(m.data))
+    assert zero - killed <= timeout + 0.1 + 0.5, zero - killed
+    n = len(wheels)
+    time.sleep(1.0)
+    assert not any(any(m.data) for m in wheels.messages[n:])  # and it stays zero

@@ -283,12 +283,13 @@ S = 1_000_000_000
 
 def test_a_clock_that_stands_still_for_the_timeout_has_stopped():
     watch = ClockWatch(timeout_ns=S // 2)
-    assert not watch.update(ros_ns=0, steady_ns=0)
-    assert not watch.update(0, S // 2)             # exactly the timeout: not yet
-    assert watch.update(0, S // 2 + 1)
+    ran = 7 * S  # a clock that ran to 7 s (before its first tick it is waiting, not stopped)
+    assert not watch.update(ros_ns=ran, steady_ns=0)
+    assert not watch.update(ran, S // 2)           # exactly the timeout: not yet
+    assert watch.update(ran, S // 2 + 1)
     assert watch.stalled_for(S) == pytest.approx(1.0)
-    assert not watch.update(1, S)                  # it moved: not stopped any more
-    assert not ClockWatch(0).update(0, 100 * S)    # 0 disables
+    assert not watch.update(ran + 1, S)            # it moved: not stopped any more
+    assert not ClockWatch(0).update(ran, 100 * S)  # 0 disables
 
 
 @settings(max_examples=200, deadline=None)

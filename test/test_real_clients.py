@@ -14,7 +14,10 @@ import sys
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from mecanum_base.io import bag
-from mecanum_base.tools.harness import diagnostics, LIB_DIR, ros_env, wait_until
+from mecanum_base.tools.harness import CONFIG, diagnostics, LIB_DIR, NodeProcess, ros_env, \
+    wait_until
+from mecanum_base.tools.launch_plan import fleet_plan, parameter_files
+from nav_msgs.msg import Odometry
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -76,6 +79,94 @@ def test_an_unknown_parameter_is_warned_about_at_start_up(launch, test_node, nam
     assert proc.alive()
 
 
+def fleet_file(path, own):
+    """Write a fleet's params_file as docs/launch.md shows: the config, and bases' own values."""
+    with open(CONFIG) as f:
+        doc = yaml.safe_load(f)
+    doc['/**']['ros__parameters'].update(own)
+    path.write_text(yaml.safe_dump(doc))
+    return str(path)
+
+
+def test_the_documented_fleet_file_warns_of_nothing(tmp_path, test_node, namespace):
+    """
+    fleet.launch.py count:=3 params_file:=F, F with bases' own values: no node warns.
+
+    Started as the launch file starts them (launch_plan: its nodes, each with params_file),
+    under the test's namespace. robot2.esc_kp is the sim's, for its base robot2: no driver's
+    typo, and the sim takes it.
+    """
+    params = fleet_file(tmp_path / 'fleet.yaml', {
+        'robot2.initial_pose': [2.0, 0.0, 1.5708],
+        'robot2.actual_wheel_radius_scale': [1.01, 1.0, 1.0, 0.99],
+        'robot3.friction_coefficient': 0.3, 'robot2.esc_kp': 0.1})
+    procs = []
+    try:
+        for start in fleet_plan('3'):
+            extra = []
+            for f in parameter_files(start, params):
+                extra += ['--params-file', f]
+            procs.append(NodeProcess(start.executable,
+                                     namespace=namespace + '/' + start.namespace
+                                     if start.namespace else namespace,
+                                     params=start.params, extra_args=extra, config=False))
+        assert wait_until(lambda: all('ready:' in p.output() for p in procs), 30.0), \
+            [p.output() for p in procs]
+        sim = namespace + '/mecanum_sim'
+        assert test_node.get_parameters(sim, ['robot2.esc_kp', 'esc_kp']) == {
+            'robot2.esc_kp': 0.1, 'esc_kp': 0.1}
+        for p in procs:
+            out = p.output()
+            assert 'WARN' not in out and 'has no such parameter' not in out, out
+            assert p.alive(), out
+    finally:
+        for p in procs:
+            p.interrupt()
+        for p in procs:
+            p.stop()
+
+
+def test_a_bases_own_value_not_given_is_set_at_run_time(launch, test_node, namespace):
+    """
+    `ros2 param set /mecanum_sim robot2.esc_kp 0.2` on a fleet started without robot2's own.
+
+    Every base's values exist as `<name>.<parameter>` from the start, not set (the shared
+    one in force) until set: as ros2cli sends them (a double, a double array), checked as
+    that base's (a gain its loop cannot hold at this physics_rate is refused, for it), and in
+    force at once (its frames).
+    """
+    launch('mecanum_sim', namespace=namespace,
+           params={'robots': ['robot1', 'robot2'], 'publish_clock': True})
+    node = namespace + '/mecanum_sim'
+    truth = test_node.collect(Odometry, namespace + '/robot2/ground_truth', depth=100)
+    assert truth.wait_for(lambda m: m.child_frame_id == 'robot2/base_link', 15.0) is not None
+    assert test_node.get_parameters(node, ['robot2.esc_kp', 'robot1.esc_kp']) == {
+        'robot2.esc_kp': None, 'robot1.esc_kp': None}  # declared, not set
+    value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.2)
+    response = test_node.call(SetParameters, node + '/set_parameters', SetParameters.Request(
+        parameters=[Parameter(name='robot2.esc_kp', value=value)]))
+    (result,) = response.results
+    assert result.successful, result.reason
+    assert test_node.get_parameters(node, ['robot2.esc_kp', 'esc_kp', 'robot1.esc_kp']) == {
+        'robot2.esc_kp': 0.2, 'esc_kp': 0.1, 'robot1.esc_kp': None}
+    result = set_double_array(test_node, node, 'robot2.actual_wheel_radius_scale',
+                              [1.01, 1.0, 1.0, 0.99])
+    assert result.successful, result.reason
+    assert list(test_node.get_parameters(node, ['robot2.actual_wheel_radius_scale'])[
+        'robot2.actual_wheel_radius_scale']) == [1.01, 1.0, 1.0, 0.99]
+    # robot1's own loop, at the shared physics_rate, cannot hold this gain: refused for it
+    value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=5000.0)
+    response = test_node.call(SetParameters, node + '/set_parameters', SetParameters.Request(
+        parameters=[Parameter(name='robot1.esc_kp', value=value)]))
+    (result,) = response.results
+    assert not result.successful and 'ESC loop is unstable' in result.reason, result.reason
+    assert test_node.get_parameters(node, ['robot1.esc_kp']) == {'robot1.esc_kp': None}
+    # a string, in force at once: robot2's frames
+    (result,) = test_node.set_parameters(node, {'robot2.base_frame_id': 'chassis'})
+    assert result.successful, result.reason
+    assert truth.wait_for(lambda m: m.child_frame_id == 'robot2/chassis', 10.0) is not None
+
+
 def test_a_second_clock_is_reported_by_the_sim(launch, test_node, namespace):
     diag = test_node.collect(DiagnosticArray, '/diagnostics', 1000)
     sim = launch('mecanum_sim', namespace=namespace, params={'publish_clock': True})
@@ -91,6 +182,28 @@ def test_a_second_clock_is_reported_by_the_sim(launch, test_node, namespace):
     test_node.node.destroy_publisher(other)
     assert diagnostics(diag, name, lambda v: v.get('/clock.publishers') == 1 and
                        v['_level'] == DiagnosticStatus.OK, DISCOVERY) is not None
+
+
+def test_every_status_of_the_sim_is_on_its_simulated_time(launch, test_node, namespace):
+    """The sim's `topics` status is stamped as its bases' are: simulated time, not the wall."""
+    diag = test_node.collect(DiagnosticArray, '/diagnostics', 1000)
+    launch('mecanum_sim', namespace=namespace, params={'publish_clock': True})
+    name = namespace + '/mecanum_sim'
+    clock = test_node.collect(Clock, '/clock', 10)
+
+    def stamp(status_name):
+        found = diag.wait_for(lambda m: any(s.name == status_name for s in m.status),
+                              DISCOVERY)
+        assert found is not None, status_name
+        return found.header.stamp.sec + found.header.stamp.nanosec * 1e-9
+
+    base, topics = stamp(name), stamp(name + ': topics')
+    assert clock.wait_count(1, DISCOVERY)
+    now = clock.last.clock.sec + clock.last.clock.nanosec * 1e-9
+    # both on the clock the sim publishes, which started at 0 (wall time: 1.8e9 s): each
+    # is a status of the last few seconds of it (published at 1 Hz of the wall, at real time)
+    assert 0.0 < base <= now and 0.0 < topics <= now, (base, topics, now)
+    assert now - base < DISCOVERY and now - topics < DISCOVERY, (base, topics, now)
 
 
 def test_a_sim_on_the_node_clock_does_not_watch_clock(launch, test_node, namespace):

@@ -32,6 +32,7 @@ except ImportError:
     TFMessage = None
 
 _AXES = ('linear.x', 'linear.y', 'angular.z')
+_NO_CLOCK = 'no_clock'  # bad input: a cmd_vel on sim time before the first /clock
 
 
 class MecanumDriver(Node):
@@ -40,7 +41,8 @@ class MecanumDriver(Node):
     def __init__(self, **kwargs):
         super().__init__('mecanum_driver', **kwargs)  # kwargs: rclpy Node's (namespace=)
         self.bad = BadInput(self.get_logger(), (CommandPath.NOT_FINITE, CommandPath.STALE,
-                                                *sorted(FeedbackPath.DROPPED), 'nan_output'))
+                                                *sorted(FeedbackPath.DROPPED), 'nan_output',
+                                                _NO_CLOCK))
         self.last_feedback_ns = None   # arrival of the last wheel_states, node clock [ns]
         self._wheel_msg = Float64MultiArray()
         self._sample = Sample()
@@ -52,6 +54,7 @@ class MecanumDriver(Node):
         self._clock_offset_ns = 0      # the feed's clock offset last logged
         self._resets_seen = 0          # encoder_resets at the last status
         self._clock_stopped = False    # as the watchdog last found it
+        self._wait_said = None         # the wait for the first /clock: None, 'info', 'warn'
         # The steady clock: the watchdog on the ROS clock, and the status, run on it.
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         # On sim time the ROS clock moves only at each /clock: the stream and the timeout are
@@ -140,6 +143,10 @@ class MecanumDriver(Node):
         now = self.get_clock().now()
         now_ns = now.nanoseconds
         v = (twist.linear.x, twist.linear.y, twist.angular.z)
+        if now_ns == 0 and self.clock_stepped:  # no time yet to run the command on
+            self.bad(_NO_CLOCK, 'cmd_vel before the first /clock (use_sim_time true): not '
+                     'taken, the wheels stay at zero until the clock runs')
+            return
         reason = self.command.command(v, now_ns, stamp_ns)
         if reason is not None:
             if reason == CommandPath.STALE:
@@ -204,10 +211,29 @@ class MecanumDriver(Node):
                                           str(self.get_parameter('use_sim_time').value).lower()))
         elif was_stopped and not stopped:
             log.info('the ROS clock moves again: the cmd_vel timeout on it')
+        self._say_wait(steady_ns)
         if watch.expired(steady_ns) and self.command.moving:
             log.error('clock stopped: no cmd_vel for cmd_vel_timeout of wall time, wheels '
                       'commanded zero', throttle_duration_sec=2.0)
             self._hand_on(self.command.halt(now_ns))
+
+    def _say_wait(self, steady_ns):
+        """Log the wait for the first /clock: INFO, WARN past WAIT_WARN_NS, INFO at its end."""
+        watch, log = self.watch, self.get_logger()
+        if watch.waiting and self._wait_said is None:
+            self._wait_started_ns = steady_ns
+            log.info('waiting for the first /clock (use_sim_time true): cmd_vel is not taken '
+                     'and the wheels stay at zero until it comes')
+            self._wait_said = 'info'
+        elif watch.wait_long(steady_ns) and self._wait_said == 'info':
+            log.warning('still no /clock after %.0f s (use_sim_time true): is the simulation '
+                        'running? cmd_vel is not taken, the wheels stay at zero'
+                        % watch.waited_for(steady_ns))
+            self._wait_said = 'warn'
+        elif not watch.waiting and self._wait_said in ('info', 'warn'):
+            log.info('the first /clock came after %.1f s of waiting: cmd_vel is taken'
+                     % ((steady_ns - self._wait_started_ns) * 1e-9))
+            self._wait_said = 'done'
 
     def _hand_on(self, commanded):
         """Publish a wheel command of the command path (None: nothing due); open loop: odom."""
@@ -363,6 +389,12 @@ class MecanumDriver(Node):
             warnings.insert(0, 'clock stopped: no ROS time for %.1f s of wall time, cmd_vel '
                             'times out on the wall clock' % self.watch.stalled_for(
                                 self.steady.now().nanoseconds))
+        if self.watch.waiting and self.clock_stepped:  # starting up: WARN only when long
+            steady_ns = self.steady.now().nanoseconds
+            warnings.insert(0, 'waiting for the first /clock (%.0f s)'
+                            % self.watch.waited_for(steady_ns))
+            if self.watch.wait_long(steady_ns):
+                level = DiagnosticStatus.WARN
         message = '; '.join(warnings) or 'ok'
         msg = DiagnosticArray()
         msg.header.stamp = now.to_msg()

@@ -21,13 +21,14 @@ from mecanum_base.core.params import SIM
 from mecanum_base.core.stamps import set_stamp
 from mecanum_base.io.wire import ClockWire, JointStateWire, OdometryWire
 from mecanum_base.physics.fleet import Fleet, PER_ROBOT, SHARED
-from mecanum_base.physics.fleet_process import FleetProcess
+from mecanum_base.physics.fleet_process import FleetProcess, WorkerError
 from mecanum_base.ros.parameters import declare_schema
 from mecanum_base.ros.reporting import BadInput, diagnostic_status, sole_publisher, started
 from mecanum_base.ros.runtime import main_for
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -97,6 +98,7 @@ class MecanumSim(Node):
         super().__init__('mecanum_sim')
         self.fleet = self.timer = None
         self.timing = None
+        self.ended, self.exit_code = Future(), 0  # completed when the node cannot go on
         self.p = declare_schema(self, SIM, self._configure, self._scopes)
         self.own_time = self.p['publish_clock']
         # Owning time, the sim paces itself on the wall; otherwise it follows the node clock.
@@ -134,7 +136,8 @@ class MecanumSim(Node):
             if self.p['robots'] else ''
         self.topic_watch = started(self, 'time from %s%s' % (
             'its own /clock at real_time_factor %g' % self.p['real_time_factor']
-            if self.own_time else 'the node clock', fleet), rules)
+            if self.own_time else 'the node clock', fleet), rules,
+            self._stamp_ns)  # every status of the sim on its simulated time
 
     @staticmethod
     def _scopes(values):
@@ -144,14 +147,14 @@ class MecanumSim(Node):
     # Parameters ------------------------------------------------------------------------
 
     def _robot_values(self, p, name):
-        """Return one robot's values: its own where given, else the shared ones."""
+        """Return one robot's values: its own where set (not None), else the shared ones."""
         out = dict(p)
         if name:
             out['tf_frame_prefix'] = name  # its frames: robot1/odom, robot1/base_link
             for key in _OWN:
-                own = name + '.' + key
-                if own in p:
-                    out[key] = p[own]
+                own = p.get(name + '.' + key)
+                if own is not None:
+                    out[key] = own
         return out
 
     def _configure(self):
@@ -208,7 +211,10 @@ class MecanumSim(Node):
             self.fleet = FleetProcess(self.fleet)
         elif process and not apart:
             worker = self.fleet
-            fleet = worker.take_back()
+            try:
+                fleet = worker.take_back()
+            except WorkerError as e:
+                return self._physics_died(e)
             while worker.queued():
                 worker.advance()
                 self._publish_feedback()
@@ -228,6 +234,32 @@ class MecanumSim(Node):
     # Time and physics ------------------------------------------------------------------
 
     def _tick(self):
+        try:
+            self._step()
+        except WorkerError as e:
+            self._physics_died(e)
+
+    def _physics_died(self, error):
+        """
+        End the node: its physics process is gone (killed, or failed), one FATAL line, code 1.
+
+        The bases' state went with the process; carrying on from the last period published
+        would start them again from a state the process had moved on from. Its drivers'
+        watchdogs stop their wheels: the /clock stops, and a command times out on the wall.
+        """
+        if self.ended.done():
+            return
+        self.timer.cancel()
+        lines = str(error).splitlines()
+        for line in lines[1:]:  # the worker's own traceback, if it failed (not killed)
+            self.get_logger().error(line)
+        self.get_logger().fatal('%s: mecanum_sim stops, exit code 1 (the bases stop with it; '
+                                'their drivers time their commands out on the wall clock)'
+                                % lines[0].rstrip(':'))
+        self.exit_code = 1
+        self.ended.set_result(1)
+
+    def _step(self):
         fleet, start, clock = self.fleet, time.monotonic(), time.monotonic
         as_fast_as_possible = self.rate == 0.0
         elapsed = (self.pace_clock.now().nanoseconds - self._anchor_ns) * 1e-9

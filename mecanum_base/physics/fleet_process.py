@@ -265,6 +265,7 @@ class FleetProcess:
                     raise EOFError
             data = self._conn.recv_bytes()
         except (EOFError, OSError):
+            self._process.join(1.0)  # its exit code, once reaped (None before)
             raise WorkerError('the physics process died (exit code %s)'
                               % self._process.exitcode) from None
         tag, payload = data[:1], data[1:]

@@ -18,12 +18,16 @@ from rclpy.parameter import Parameter
 _READ_ONLY = ('use_stamped_cmd_vel', 'publish_clock', 'robots', 'initial_pose', 'pose_topic')
 
 
-def _descriptor(spec):
-    """Make the ROS descriptor of a schema entry: its range is the schema's bounds, no other."""
+def _descriptor(spec, dynamic=False):
+    """
+    Make the ROS descriptor of a schema entry: its range is the schema's bounds, no other.
+
+    dynamic: declared not set (a fleet's `<name>.<parameter>` not given), so of no type yet.
+    """
     d = ParameterDescriptor(description=spec.description, read_only=spec.name in _READ_ONLY,
                             additional_constraints=spec.constraints())
-    if spec.default == []:  # an empty list has no ROS type: any list the schema accepts
-        d.dynamic_typing = True
+    if spec.default == [] or dynamic:  # an empty list has no ROS type: any list the schema
+        d.dynamic_typing = True        # accepts
     if spec.bounds is not None:
         lo, hi = spec.bounds
         if isinstance(spec.default, float):
@@ -60,9 +64,11 @@ def declare_schema(node, role, on_change, scopes=lambda values: {}):
     Declare the role's parameters from the schema; returns {name: value}.
 
     scopes(values) -> {prefix: names}: the same schema entries under a prefix, as
-    `<prefix>.<name>` (a fleet's per-robot values), each declared only where it is given at
-    start-up (a parameter file or -p), checked as its entry is; the returned dict holds
-    those too. An override `<prefix>.<other>` of a name not in names is warned about.
+    `<prefix>.<name>` (a fleet's per-robot values), every one declared from the start: with
+    its value where given at start-up (a parameter file or -p), checked as its entry is,
+    else not set (None: the prefix follows the shared `<name>`) until set at run time. The
+    returned dict holds those too (None where not set). An override `<prefix>.<other>` of
+    a name not in names is warned about.
 
     A value the schema refuses is refused with its reason, in one wording (params.refusal).
     At start-up every refused value is logged and the node does not start: SystemExit(1)
@@ -114,7 +120,8 @@ def declare_schema(node, role, on_change, scopes=lambda values: {}):
             if text is not None:
                 kept = node.get_parameter(p.name).value
                 kept = kept.tolist() if isinstance(kept, array) else kept  # as the user wrote it
-                logger.warning(text + '; keeping %r' % (kept,))
+                logger.warning(text + ('; keeping %r' % (kept,) if kept is not None else
+                                       '; keeping it not set (the shared value)'))
                 return SetParametersResult(successful=False, reason=text)
         return SetParametersResult(successful=True)
 
@@ -123,22 +130,27 @@ def declare_schema(node, role, on_change, scopes=lambda values: {}):
     for name, spec in known.items():
         node.declare_parameter(name, spec.default, _descriptor(spec))
     values = {name: _value(node, name) for name in known}
-    scoped = {}
+    scoped, unset = {}, {}
     scoped_prefixes = []
     for prefix, names in scopes(values).items():
         scoped_prefixes.append(prefix)
         for name in names:
-            if prefix + '.' + name in overrides:
-                scoped[prefix + '.' + name] = known[name]
+            full = prefix + '.' + name
+            (scoped if full in overrides else unset)[full] = known[name]
         for full in sorted(overrides):
             if full.startswith(prefix + '.') and full not in scoped:
                 logger.warning('parameter %s: %s takes no %r; ignored' % (
                     full, prefix, full[len(prefix) + 1:]))
     _check_overrides(logger, overrides, scoped)
     known.update(scoped)
-    for name, spec in scoped.items():
-        node.declare_parameter(name, spec.default, _descriptor(spec))
-        values[name] = _value(node, name)
+    known.update(unset)
+    # At once (one parameter event, not one per parameter: a fleet of 50 has some 1500).
+    node.declare_parameters('', [(name, spec.default, _descriptor(spec))
+                                 for name, spec in scoped.items()]
+                            + [(name, None, _descriptor(spec, dynamic=True))
+                               for name, spec in unset.items()])
+    values.update((name, _value(node, name)) for name in scoped)
+    values.update(dict.fromkeys(unset))
     prefixes.extend(prefix + '.' for prefix in scoped_prefixes)
     declared.append(True)
     refused = [text for prefix in [''] + prefixes
@@ -161,27 +173,36 @@ def unknown_overrides(node, overrides, prefixes=()):
     rclpy keeps an override of an undeclared parameter without a word (the nodes run with
     allow_undeclared_parameters and automatically_declare_parameters_from_overrides off), so
     a typo (wheel_raduis:=0.04) would leave the default in force. A name of the schema that
-    another node declares is no typo: one file (under /**) serves every node; a name under
-    one of the prefixes is warned about where the prefix is (declare_schema's scopes).
+    another node declares is no typo: one file (under /**) serves every node; nor is a
+    base's own value of one, `<base>.<name>` (robot2.esc_kp: the fleet sim's, for another
+    base or another fleet); a name under one of the prefixes is warned about where the
+    prefix is (declare_schema's scopes).
     """
     return sorted(name for name in overrides
                   if not node.has_parameter(name) and name not in BY_NAME
+                  and name.partition('.')[2] not in BY_NAME
                   and not any(name.startswith(p + '.') for p in prefixes))
 
 
 def _current(node, set_now, prefix, name):
     """Return what one base would run with after a set: its own value, else the role's."""
     for full in (prefix + name, name):
-        if full in set_now:
+        if set_now.get(full) is not None:  # (None: a base's own value refused, still unset)
             return set_now[full]
-        if node.has_parameter(full):
+        if node.has_parameter(full) and (full == name or _is_set(node, full)):
             return _value(node, full)
     return BY_NAME[name].default
 
 
+def _is_set(node, name):
+    """Whether a declared parameter has a value (a fleet's `<name>.<parameter>` may not)."""
+    return node.get_parameter(name).type_ != Parameter.Type.NOT_SET
+
+
 def _effective(values, base, prefix):
     """Return the values one base runs with: the role's, those under prefix ('robot2.') first."""
-    return {name: values.get(prefix + name, values[name]) for name in base}
+    own = {name: values.get(prefix + name) for name in base}
+    return {name: values[name] if own[name] is None else own[name] for name in base}
 
 
 def _value(node, name):

@@ -11,7 +11,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
-from mecanum_base.core.stamps import stamp_ns
+from mecanum_base.core.stamps import set_stamp, stamp_ns
 from mecanum_base.core.topic_watch import Rule, TopicWatch
 from mecanum_base.io.bag import type_name
 from rclpy.clock import Clock, ClockType
@@ -72,11 +72,14 @@ class TopicWatcher:
 
     Logs what TopicWatch says and publishes its counts on /diagnostics as a status of its own,
     '<node>: topics' (WARN while a problem lasts). Runs on the steady clock, so it works under
-    use_sim_time before any /clock.
+    use_sim_time before any /clock. The status is stamped as the node stamps its own:
+    now_ns() [ns], by default the node clock's now (a sim owning the time gives its
+    simulated time, so that every status on /diagnostics is on one clock).
     """
 
-    def __init__(self, node, rules, period=1.0):
+    def __init__(self, node, rules, period=1.0, now_ns=None):
         self.node = node
+        self.now_ns = now_ns or (lambda: node.get_clock().now().nanoseconds)
         rules = [Rule(r.topic, node.resolve_topic_name(r.topic), r.max_publishers,
                       r.expected_type, r.hint) for r in rules]
         self.watch = TopicWatch(rules)
@@ -99,7 +102,7 @@ class TopicWatcher:
         level = DiagnosticStatus.WARN if self.watch.problems else DiagnosticStatus.OK
         msg = DiagnosticArray(status=[diagnostic_status(
             self.name, level, self.watch.message, self.watch.values)])
-        msg.header.stamp = node.get_clock().now().to_msg()
+        set_stamp(msg.header.stamp, self.now_ns())
         self.pub.publish(msg)
 
 
@@ -137,9 +140,13 @@ def start_up_line(node, mode):
                str(v('use_sim_time')).lower()))
 
 
-def started(node, mode, rules):
-    """Call at the end of a node's __init__: the start-up INFO line, then the TopicWatcher."""
-    watcher = TopicWatcher(node, rules)
+def started(node, mode, rules, now_ns=None):
+    """
+    Call at the end of a node's __init__: the start-up INFO line, then the TopicWatcher.
+
+    now_ns: the clock of the node's statuses (TopicWatcher), if not the node clock.
+    """
+    watcher = TopicWatcher(node, rules, now_ns=now_ns)
     node.get_logger().info(start_up_line(node, mode))
     return watcher
 

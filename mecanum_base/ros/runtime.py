@@ -93,7 +93,9 @@ def main_for(node_class):
     On SIGINT or SIGTERM the node is destroyed (the driver's destroy_node sends its zero
     wheel command and waits for its delivery, at most a second) and the process exits with
     code 0; more signals while it stops are ignored. While it starts up a signal ends the
-    process at once, quietly, code 0.
+    process at once, quietly, code 0. A node that cannot go on ends itself: it sets its
+    `exit_code` and completes its Future `ended` (the sim whose physics process died: 1); it
+    is destroyed as on a signal, and the process exits with that code.
     """
     def main(args=None):
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -104,7 +106,8 @@ def main_for(node_class):
         except KeyboardInterrupt:  # Ctrl-C while starting up: no traceback, exit 0
             rclpy.try_shutdown()
             return
-        spin(node)
+        spin(node, getattr(node, 'ended', None))
         node.destroy_node()
         rclpy.try_shutdown()
+        return getattr(node, 'exit_code', 0)
     return main
