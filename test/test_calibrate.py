@@ -397,8 +397,15 @@ def test_the_params_file_counts_only_the_drivers_sections(tmp_path):
         np.testing.assert_allclose(found, np.multiply(TRUE[0], R / 0.04), rtol=1e-3)
 
 
-def test_the_demo_slippery_run_gives_no_worse_segment_or_a_clear_refusal(tmp_path, namespace):
-    """The demo's run (b) (roller_contact, mu 0.3, no limits): slip is not a calibration."""
+def test_the_demo_slippery_run_is_refused_as_docs_calibration_md_says(tmp_path, namespace):
+    """
+    The demo's run (b) (roller_contact, mu 0.3, no limits): slip is not a calibration.
+
+    As docs/calibration.md says: refused because what is left after the slipping windows
+    does not fit (the slides the slip residual cannot see), naming the windows left out,
+    not for a lack of motion; or, should the windows left out hold every slide, accepted
+    with the nominal base's factors, 1 (to 1e-3), and no segment worse.
+    """
     record, out = tmp_path / 'b.mcap', tmp_path / 'b.yaml'
     demo = subprocess.run([os.path.join(LIB_DIR, 'mecanum_demo'), '--namespace', namespace,
                            '--speed', '5', '--dynamics', 'roller_contact', '--friction', '0.3',
@@ -407,11 +414,20 @@ def test_the_demo_slippery_run_gives_no_worse_segment_or_a_clear_refusal(tmp_pat
                           env=ros_env(), stdin=subprocess.DEVNULL, timeout=180)
     assert demo.returncode == 0 and 'recorded' in demo.stdout, demo.stdout
     code, text = calibrate('--bag', record, '--output', out)
+    fit = re.search(r'fit: (\d+) windows \(\d+ gaps in the wheel data left out, (\d+) windows '
+                    r'where the wheels slipped left out\)', text)
+    assert fit is not None, text
+    kept, slipped = int(fit.group(1)), int(fit.group(2))
+    assert slipped >= 1, text  # it does slip, and the windows say so
     if code != 0:  # a clear refusal: one line, why, no file
-        assert 'mecanum_calibrate: error:' in text and 'Traceback' not in text, text
-        assert ('slipping' in text or 'does not explain' in text or 'worse' in text), text
-        assert not out.exists()
+        (line,) = [t for t in text.splitlines() if t.startswith('mecanum_calibrate: error:')]
+        assert 'Traceback' not in text and not out.exists(), text
+        assert line.startswith('mecanum_calibrate: error: the fit does not explain the run: '
+                               'its residual fell from '), line
+        assert 'not to half, with %d of %d windows left out where the wheels slipped' % (
+            slipped, slipped + kept) in line, line
         return
+    np.testing.assert_allclose(_factors(out), np.ones(6), atol=1e-3)
     rows = [line.split('|') for line in text.splitlines() if line.count('|') == 2][1:]
     for name, before, after in rows:
         mm_before, mm_after = float(before.split()[0]), float(after.split()[0])

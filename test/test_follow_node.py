@@ -8,6 +8,8 @@ refused, counted, and nothing moves.
 """
 
 import math
+import os
+import re
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, Twist
@@ -25,6 +27,13 @@ DRIVER = {'use_sim_time': True, 'cmd_vel_timeout': RTF * D['cmd_vel_timeout'],
           'feedback_timeout': RTF * D['feedback_timeout']}
 FOLLOWER = {'use_sim_time': True, 'pose_topic': 'ground_truth',
             'pose_timeout': RTF * D['pose_timeout']}
+
+
+def _documented_reasons():
+    """Return the follower's `reason` values docs/interface.md lists (its status keys)."""
+    with open(os.path.join(os.path.dirname(__file__), '..', 'docs', 'interface.md')) as f:
+        (row,) = [line for line in f if line.startswith('| follow | `reason` |')]
+    return set(re.findall(r'`([^`]+)`', row.split('|')[3]))
 
 
 def _path(points, frame='odom'):
@@ -93,6 +102,7 @@ def test_bad_paths_are_refused_and_nothing_moves(launch, test_node, namespace):
     logs = [p.output() for p in procs]
     assert seen is not None, logs[2]
     assert seen['state'] == 'idle' and seen['_level'] == DiagnosticStatus.WARN
+    assert seen['reason'] in _documented_reasons(), seen['reason']  # 'no path yet'
     assert 'path in frame map, the pose source' in logs[2]
     assert 'path refused, nothing moves' in logs[2]
     assert wait_until(lambda: len(truth) > 50, 10.0)
@@ -105,7 +115,12 @@ def test_bad_paths_are_refused_and_nothing_moves(launch, test_node, namespace):
     pub.publish(Path())
     stopped = diagnostics(diag, name, lambda v: v.get('state') == 'stopped', 10.0)
     assert stopped is not None and stopped['reason'] == 'empty path'
+    assert stopped['reason'] in _documented_reasons()
     assert stopped['bad_input.single_pose'] == 1
+    # the one-pose path was gone to, and its warning says so (not "ignored")
+    log = procs[2].output()
+    assert 'path of one pose: going there (single_pose: 1 so far)' in log, log
+    assert 'ignored (single_pose' not in log, log
     assert truth.wait_for(lambda m: abs(m.twist.twist.linear.x) < 1e-3
                           and m.pose.pose.position.x > 0.01, 10.0) is not None
     assert truth.last.pose.pose.position.x < 2.5  # stopped on the way

@@ -96,10 +96,12 @@ def fit_and_report(samples, geometry, opts, segments, source):
         fit.rotation_scale))
     problems = []
     if not fit.explained:
+        slipped = (', with %d of %d windows left out where the wheels slipped' % (
+            fit.slipping, fit.slipping + fit.windows)) if fit.slipping else ''
         problems.append(
             'the fit does not explain the run: its residual fell from %.3f to %.3f mm rms, '
-            'not to half (slip, or a reference that does not follow these wheels, is not a '
-            'kinematic parameter)' % (fit.rms_before * 1e3, fit.rms_after * 1e3))
+            'not to half%s (slip, or a reference that does not follow these wheels, is not a '
+            'kinematic parameter)' % (fit.rms_before * 1e3, fit.rms_after * 1e3, slipped))
     worse = [(b[0], b[3], a[3]) for b, a in zip(before, after) if a[3] > b[3] + WORSE]
     if worse:
         problems.append('the fit makes %s worse (%s)' % (

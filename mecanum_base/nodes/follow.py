@@ -156,7 +156,7 @@ class MecanumFollow(Node):
             self.bad(kind, text)
         here = (self.pose.x, self.pose.y, self.pose.yaw)
         if len(points) == 1:
-            self.bad('single_pose', 'path of one pose: going there')
+            self.bad('single_pose', 'path of one pose: going there', ignored=False)
         res = self.p['path_resolution']
         try:
             if stamps is None:

@@ -31,13 +31,20 @@ class BadInput:
         self.counts = Counter(dict.fromkeys(kinds, 0))
         self._last_log = {}
 
-    def __call__(self, kind, message):
-        """Count one bad input of this kind; warn unless warned about it recently."""
+    def __call__(self, kind, message, ignored=True):
+        """
+        Count one bad input of this kind; warn unless warned about it recently.
+
+        The warning is the message, `; ignored` where the input is (ignored: not where the
+        message says what is done with it instead, a one-pose path `going there`), and the
+        count so far.
+        """
         self.counts[kind] += 1
         now = time.monotonic()
         if now - self._last_log.get(kind, -math.inf) >= self.period:
             self._last_log[kind] = now
-            self.logger.warning('%s; ignored (%s: %d so far)' % (message, kind, self.counts[kind]))
+            self.logger.warning('%s%s (%s: %d so far)' % (
+                message, '; ignored' if ignored else '', kind, self.counts[kind]))
 
     @property
     def total(self):
