@@ -167,6 +167,33 @@ def test_a_bases_own_value_not_given_is_set_at_run_time(launch, test_node, names
     assert truth.wait_for(lambda m: m.child_frame_id == 'robot2/chassis', 10.0) is not None
 
 
+def test_a_fleet_starts_from_its_own_parameter_dump(tmp_path, launch, test_node, namespace):
+    """
+    `ros2 param dump` of a fleet sim, then --params-file: it starts, as it was.
+
+    The dump holds every base's values, those not set as `null` (yaml of None, nested under
+    the base's name), which rcl reads back as the string 'null': not set, not refused.
+    """
+    dump = {'robots': ['robot1', 'robot2'], 'publish_clock': True,
+            'robot1': {'esc_kp': None, 'base_frame_id': None, 'initial_pose': None,
+                       'actual_wheel_radius_scale': None, 'dynamics_model': None},
+            'robot2': {'esc_kp': 0.3, 'base_frame_id': None}}
+    path = tmp_path / 'dump.yaml'
+    path.write_text(yaml.dump({'/**': {'ros__parameters': dump}}))
+    assert ': null' in path.read_text()
+    sim = launch('mecanum_sim', namespace=namespace, extra_args=['--params-file', str(path)])
+    assert wait_until(lambda: 'ready:' in sim.output() or not sim.alive(), 15.0), sim.output()
+    assert sim.alive() and 'FATAL' not in sim.output() and 'WARN' not in sim.output(), \
+        sim.output()
+    node = namespace + '/mecanum_sim'
+    assert test_node.get_parameters(node, ['robot1.esc_kp', 'robot1.base_frame_id',
+                                           'robot2.esc_kp', 'robot2.base_frame_id']) == {
+        'robot1.esc_kp': None, 'robot1.base_frame_id': None, 'robot2.esc_kp': 0.3,
+        'robot2.base_frame_id': None}
+    truth = test_node.collect(Odometry, namespace + '/robot1/ground_truth', depth=10)
+    assert truth.wait_for(lambda m: m.child_frame_id == 'robot1/base_link', 10.0) is not None
+
+
 def test_a_second_clock_is_reported_by_the_sim(launch, test_node, namespace):
     diag = test_node.collect(DiagnosticArray, '/diagnostics', 1000)
     sim = launch('mecanum_sim', namespace=namespace, params={'publish_clock': True})

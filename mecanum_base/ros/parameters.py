@@ -136,6 +136,8 @@ def declare_schema(node, role, on_change, scopes=lambda values: {}):
         scoped_prefixes.append(prefix)
         for name in names:
             full = prefix + '.' + name
+            if _not_set(overrides.get(full)):  # as `ros2 param dump` writes one not set
+                del overrides[full]
             (scoped if full in overrides else unset)[full] = known[name]
         for full in sorted(overrides):
             if full.startswith(prefix + '.') and full not in scoped:
@@ -192,6 +194,17 @@ def _current(node, set_now, prefix, name):
         if node.has_parameter(full) and (full == name or _is_set(node, full)):
             return _value(node, full)
     return BY_NAME[name].default
+
+
+def _not_set(override):
+    """
+    Whether a start-up value of a base's own parameter says it is not set.
+
+    `ros2 param dump` writes a value not set as `null`, which rcl reads back as the string
+    'null' (`~` likewise); NOT_SET itself. A frame called `null` is not a frame.
+    """
+    return override is not None and (override.type_ == Parameter.Type.NOT_SET or (
+        override.type_ == Parameter.Type.STRING and override.value in ('null', '~')))
 
 
 def _is_set(node, name):
