@@ -52,20 +52,21 @@ def names(n):
     return ['robot%d' % i for i in range(1, n + 1)]
 
 
-def physics(n, seconds, arrays=True):
+def physics(n, seconds, arrays=True, clock=time.perf_counter, params=CONTACT):
     """
     Physics steps per robot per wall second of a Fleet of n on the demo path.
 
     The whole path each time (its spin-ups, where contacts slide and ESCs saturate, take the
     slow general path: a part of it only would weigh them wrongly), again until `seconds`.
     arrays: the bases' fast paths stepped together as arrays (as mecanum_sim does), else
-    each base on its own (the baseline).
+    each base on its own (the baseline). clock: wall time (or another, e.g. the process's
+    CPU time); params: the bases' (CONTACT).
     """
     steps, spent = 0, 0.0
-    while spent < seconds:
-        fleet = Fleet([dict(CONTACT) for _ in range(n)],
+    while not steps or spent < seconds:
+        fleet = Fleet([dict(params) for _ in range(n)],
                       **({} if arrays else {'min_batch': n + 1}))
-        start = time.perf_counter()
+        start = clock()
         for _, duration, twist in PATH:
             w = KIN.inverse(*twist)
             for i in range(n):
@@ -74,7 +75,7 @@ def physics(n, seconds, arrays=True):
             for _ in range(periods):
                 fleet.advance()
             steps += periods * fleet.period_steps
-        spent += time.perf_counter() - start
+        spent += clock() - start
     return steps / spent
 
 

@@ -102,27 +102,27 @@ def pure_model(seconds):
     return fast_rate, general_rate, rk4_rate, gap
 
 
-def demo_path(seconds, **params):
+def demo_path(seconds, clock=time.perf_counter, **params):
     """
     Physics steps per second of SimulatedBase on the demo path, and the general-path share.
 
     The path (19 simulated seconds) is driven again and again, each time from rest on a new
-    SimulatedBase (made outside the timing), for about `seconds` of wall time; the general
-    path is counted by wrapping `step`.
+    SimulatedBase (made outside the timing), for about `seconds` of `clock` (wall time; at
+    least once); the general path is counted by wrapping `step`.
     """
     n, general, spent = 0, [0], 0.0
-    while spent < seconds:
+    while not n or spent < seconds:
         sim = SimulatedBase(**params)
         step = sim.step
         sim.step = lambda: (general.__setitem__(0, general[0] + 1), step())
-        start = time.perf_counter()
+        start = clock()
         for _, duration, twist in PATH:
             sim.set_setpoint(sim.kinematics.inverse(*twist))
             periods = int(round(duration / (sim.period_steps * sim.h)))
             for _ in range(periods):
                 sim.advance()
             n += periods * sim.period_steps
-        spent += time.perf_counter() - start
+        spent += clock() - start
     return n / spent, general[0] / n
 
 

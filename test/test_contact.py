@@ -11,8 +11,8 @@ from hypothesis import assume, given, settings, strategies as st
 from mecanum_base.core.kinematics import MecanumKinematics
 from mecanum_base.core.params import BY_NAME, SIM
 from mecanum_base.physics.checks import combination_refusals
-from mecanum_base.physics.contact import BodyModel, GRAVITY, MAX_CONDITION, solve_box
-from mecanum_base.physics.simulated_base import SimulatedBase
+from mecanum_base.physics.contact import GRAVITY, MAX_CONDITION, solve_box
+from mecanum_base.physics.simulated_base import MODELS, SimulatedBase
 import numpy as np
 import pytest
 
@@ -30,7 +30,7 @@ def _body(model='roller_contact', **kw):
     p = {n: kw.pop(n, D[n]) for n in names}
     h = kw.pop('h', 1.0 / D['physics_rate'])
     assert not kw
-    return BodyModel(model, h, **p)
+    return MODELS[model](h, **p)
 
 
 def _settle(sim, seconds):

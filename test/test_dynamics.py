@@ -88,7 +88,7 @@ def _defaults():
 
 def test_constant_torque_settles_at_u_over_d():
     sim = _defaults()
-    dyn, d = sim.dynamics, sim.p['viscous_friction']
+    dyn, d = sim.body.dynamics, sim.p['viscous_friction']
     u = np.array([0.02, -0.01, 0.005, 0.03])
     T = 20.0
     Ad, Bd = dyn.zoh(T)
@@ -101,7 +101,7 @@ def test_constant_torque_settles_at_u_over_d():
 
 def test_zoh_step_matches_fine_rk4():
     sim = _defaults()
-    dyn = sim.dynamics
+    dyn = sim.body.dynamics
     x0 = np.array([0.1, -0.2, 0.3, 0.0, 5.0, -3.0, 1.0, 8.0])
     u = np.array([1.5, -2.0, 0.3, 0.8])
     h = 0.01
@@ -159,7 +159,7 @@ def test_energy_balance_along_a_run():
         q_before = sim.q.copy()
         sim.step()
         work += float(sim.u @ (sim.q - q_before))
-        dissipated += _dissipation_over_step(sim.dynamics, x, sim.u, sim.h)
+        dissipated += _dissipation_over_step(sim.body.dynamics, x, sim.u, sim.h)
         x = np.concatenate([sim.q, sim.qd])
     assert sim.saturated_steps > 0  # the run includes saturated torques
     # Each step's work and dissipation are exact but for a few ulps of terms no larger
@@ -294,4 +294,4 @@ def test_reconfigure_keeps_the_state():
     assert sim.time == pytest.approx(t + sim.period_steps / 500.0)
     with pytest.raises(TypeError):
         sim.configure(nonsense=1)
-    assert isinstance(WheelDynamics(sim.M, 0.1).A, np.ndarray)
+    assert isinstance(WheelDynamics(sim.body.M, 0.1).A, np.ndarray)

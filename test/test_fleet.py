@@ -11,6 +11,7 @@ import functools
 import importlib.util
 import math
 import os
+import re
 import sys
 import time
 import types
@@ -20,13 +21,16 @@ from geometry_msgs.msg import Twist
 from hypothesis import assume, given, HealthCheck, settings
 from hypothesis import strategies as st
 from mecanum_base.core import params
+from mecanum_base.core.arrays import ARRAYS
 from mecanum_base.core.clock_watch import ClockWatch
 from mecanum_base.core.kinematics import MecanumKinematics
 from mecanum_base.core.odometry import yaw_of_quaternion
 from mecanum_base.core.params import BY_NAME, SIM
+from mecanum_base.physics import contact
 from mecanum_base.physics.checks import combination_refusals
-from mecanum_base.physics.fleet import (_Batch, _Fixed, _in_order, _Rolling, Fleet, MIN_BATCH,
-                                        PER_ROBOT, SHARED)
+from mecanum_base.physics.fleet import (_Batch, Fleet, FleetInterface, MIN_BATCH, PER_ROBOT,
+                                        SHARED)
+from mecanum_base.physics.fleet_process import FleetProcess
 from mecanum_base.physics.simulated_base import SimulatedBase
 from mecanum_base.ros.reporting import stamp_to_sec
 from mecanum_base.tools.demo import PATH
@@ -166,29 +170,24 @@ def test_bases_stepped_as_arrays_are_each_base_alone_bit_for_bit(min_batch):
 
 def test_the_arrays_did_the_stepping():
     """The fast paths of a fleet this size run as arrays, and bases leave them and rejoin."""
-    counts = {'rolling': 0, 'fixed': 0, 'left': 0}
-    originals = {cls: cls._step for cls in (_Rolling, _Fixed)}
-    leave = _Batch._leave
+    counts = {'rolling_step': 0, 'fixed_step': 0, 'left': 0}
+    step, leave = _Batch._step, _Batch._leave
 
-    def counting(cls, mode):
-        def step(self, n):
-            counts[mode] += len(self.bases)
-            originals[cls](self, n)
-        return step
+    def counting(self, n):
+        counts[self.law.__name__] += len(self.bases)
+        step(self, n)
 
     def leaving(self, out, n):
         counts['left'] += len(out)
         leave(self, out, n)
     try:
-        _Rolling._step, _Fixed._step = counting(_Rolling, 'rolling'), counting(_Fixed, 'fixed')
-        _Batch._leave = leaving
+        _Batch._step, _Batch._leave = counting, leaving
         path = run_fleet(MANY, min_batch=2)
         run_fleet(MANY, changing(5), min_batch=2)
     finally:
-        _Rolling._step, _Fixed._step = originals[_Rolling], originals[_Fixed]
-        _Batch._leave = leave
+        _Batch._step, _Batch._leave = step, leave
     steps = (len(path) + 200) * 10 * len(MANY)
-    assert counts['rolling'] > 0.3 * steps and counts['fixed'] > 0.05 * steps, counts
+    assert counts['rolling_step'] > 0.3 * steps and counts['fixed_step'] > 0.05 * steps, counts
     assert counts['left'] > 100, counts
 
 
@@ -197,16 +196,18 @@ def test_bases_whose_wheels_lift_step_as_arrays_bit_for_bit():
     robots = [{'dynamics_model': model, 'center_of_mass': [0.0, 0.0, hc], 'esc_kp': 2.0,
                'max_wheel_torque': 20.0, 'friction_coefficient': 3.0}
               for model in ('roller_contact', 'rigid_body') for hc in (0.6, 1.0)]
-    lifted, original = [0], _Batch._lifted
+    lifted, original = [0], contact.loads
 
-    def counting(self, N, accel):
-        lifted[0] += bool(N.min() < 0.0)
-        return original(self, N, accel)
+    def counting(xp, c, ax, ay=None):
+        if xp is ARRAYS and c.h.size > 1:   # in the arrays of a batch
+            sideways = 0.0 if ay is None else c.n_ay * ay
+            lifted[0] += bool(np.any(c.n0 + c.n_ax * ax + sideways < 0.0))
+        return original(xp, c, ax, ay)
     try:
-        _Batch._lifted = counting
+        contact.loads = counting
         fleet = run_fleet(robots, changing(3, 150), min_batch=2)
     finally:
-        _Batch._lifted = original
+        contact.loads = original
     assert lifted[0] > 10
     for i, values in enumerate(robots):
         assert np.array_equal(fleet[:, i], run_alone(values, changing(3, 150))), values
@@ -220,7 +221,7 @@ def test_sums_in_order_are_the_scalar_sums():
             in_order = np.take(a, 0, axis=axis) + np.take(a, 1, axis=axis)
             for k in range(2, shape[axis]):
                 in_order = in_order + np.take(a, k, axis=axis)
-            assert np.array_equal(_in_order(a, axis), in_order)
+            assert np.array_equal(ARRAYS.sum_rows(a, axis), in_order)
 
 
 _PER_BASE = st.fixed_dictionaries({
@@ -252,9 +253,9 @@ def test_batched_bases_equal_the_bases_alone_over_the_schema(robots, rate, seed)
 def test_a_set_that_changes_nothing_rebuilds_nothing():
     fleet = Fleet([{'dynamics_model': 'roller_contact'}])
     base = fleet.bases[0]
-    model, body = base.M, base.body
+    body = base.body
     assert fleet.configure(0, **{n: base.p[n] for n in PER_ROBOT + SHARED}) == []
-    assert base.M is model and base.body is body  # nothing rebuilt
+    assert base.body is body  # nothing rebuilt
     base.set_setpoint(KIN.inverse(0.3, 0.1, 0.2))
     for _ in range(20):
         fleet.advance()
@@ -264,6 +265,21 @@ def test_a_set_that_changes_nothing_rebuilds_nothing():
     assert base.p['esc_kp'] == 0.2 and fleet.time == t and (base.pose.x, base.pose.y) == pose
     fleet.advance()
     assert fleet.time == pytest.approx(t + 0.01, abs=1e-12)
+
+
+def test_the_node_steps_a_fleet_through_its_interface_alone():
+    """Fleet and FleetProcess are one FleetInterface: all mecanum_sim uses of either is in it."""
+    assert issubclass(Fleet, FleetInterface) and issubclass(FleetProcess, FleetInterface)
+    assert not Fleet.separate and FleetProcess.separate
+    for cls in (Fleet, FleetProcess):
+        assert not getattr(cls, '__abstractmethods__', None), cls  # every method given
+    source = open(os.path.join(os.path.dirname(__file__), '..', 'mecanum_base', 'nodes',
+                               'sim.py')).read()
+    used = set(re.findall(r'\bfleet\.(\w+)', source))
+    assert {'advance', 'feedback', 'time', 'separate', 'close'} <= used, used
+    # take_back: the one call that is the worker's alone (moving the fleet back here)
+    assert used - set(dir(FleetInterface)) <= {'Fleet', 'FleetProcess'}, used
+    assert re.findall(r'\bworker\.(\w+)', source) == ['take_back', 'queued', 'advance']
 
 
 def test_the_bases_share_one_clock():

@@ -11,7 +11,8 @@ import math
 from hypothesis import given, settings, strategies as st
 from mecanum_base.core.params import BY_NAME
 from mecanum_base.follow.traction import com_acceleration, Traction
-from mecanum_base.physics.contact import BodyModel, GRAVITY
+from mecanum_base.physics.contact import GRAVITY
+from mecanum_base.physics.roller_contact import RollerContact
 import numpy as np
 import pytest
 
@@ -27,7 +28,7 @@ def _pair(mu=0.3, com=(0.0, 0.0, 0.1), margin=1.0, rolling_resistance=0.0, a=Non
              rolling_resistance=rolling_resistance)
     if a is not None:
         p.update(half_track_width=a, half_wheelbase=b)
-    body = BodyModel('roller_contact', 1.0 / D['physics_rate'], **p)
+    body = RollerContact(1.0 / D['physics_rate'], **p)
     traction = Traction(p['half_track_width'], p['half_wheelbase'], p['mass'],
                         p['inertia_z'], com, mu, margin)
     return body, traction

@@ -1,5 +1,5 @@
 """
-Planar pose integration on SE(2), exact for a constant body twist. Pure Python.
+Planar pose integration on SE(2), exact for a constant body twist. Pure Python or numpy.
 
 The one odometry integrator: feedback.FeedbackPath integrates its Odometry from wheel
 feedback, or in open loop from the twists command.CommandPath commanded (handed on by the
@@ -11,28 +11,74 @@ Frames: ROS. The pose (x, y, yaw) is that of base_link in odom; a displacement
 
 import math
 
-
-def _sinc(t):
-    """sin(t)/t, exact to double precision also near t = 0."""
-    return 1.0 - t * t / 6.0 if abs(t) < 1e-4 else math.sin(t) / t
+from mecanum_base.core.arrays import ARRAYS, compile_function, FLOATS
+import numpy as np
 
 
-def se2_exp(ux, uy, theta):
+def sinc(t, xp=FLOATS):
+    """sin(t)/t, exact to double precision also near t = 0 (the series below 1e-4)."""
+    return xp.where(abs(t) < 1e-4, lambda: 1.0 - t * t / 6.0, lambda: xp.sin(t) / t)
+
+
+def se2_exp(ux, uy, theta, xp=FLOATS):
     """
     Displacement in the start frame after moving with a constant body twist.
 
     (ux, uy, theta) = twist * dt. This is the SE(2) exponential: the robot follows the arc,
     not the chord, so a constant twist integrates without error whatever dt is. Written
     with sin(t)/t and (1 - cos t)/t = sin(t/2) * sinc(t/2), which lose nothing as t -> 0.
+    Plain floats by default; xp (core.arrays) for arrays or a traced law.
     """
-    s = _sinc(theta)
-    c = math.sin(0.5 * theta) * _sinc(0.5 * theta)
+    s = sinc(theta, xp)
+    half = 0.5 * theta
+    c = xp.sin(half) * sinc(half, xp)
     return s * ux - c * uy, c * ux + s * uy
 
 
 def wrap_angle(a):
-    """Angle in [-pi, pi)."""
+    """Angle in [-pi, pi) (floats and arrays alike)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _turned(c, s, dx, dy):
+    """(dx, dy) turned by the angle whose cosine and sine are c, s."""
+    return c * dx - s * dy, s * dx + c * dy
+
+
+def pose_step(x, y, yaw, ux, uy, theta, xp=FLOATS):
+    """
+    Return the pose (x, y, yaw) after a body displacement (ux, uy, theta) = twist * dt.
+
+    The SE(2) step: se2_exp in the start frame, turned into the odom frame by yaw, the yaw
+    wrapped. Plain floats by default; xp for arrays (any shape) or a traced law.
+    """
+    dx, dy = se2_exp(ux, uy, theta, xp)
+    tx, ty = _turned(xp.cos(yaw), xp.sin(yaw), dx, dy)
+    return x + tx, y + ty, wrap_angle(yaw + theta)
+
+
+# pose_step on plain floats, written out (core.arrays): what Odometry integrates with
+_pose_step = compile_function(
+    lambda xp, *pose_and_move: pose_step(*pose_and_move, xp=xp), 6, 'pose_step')
+
+
+def pose_steps(x, y, yaw, ux, uy, theta):
+    """
+    pose_step step after step along the rows of (steps, N) displacements: the final pose.
+
+    The same floats as pose_step on each row in turn, with the elementwise parts (se2_exp,
+    the cosines) over all the steps at once: only the yaw and the sums go step by step.
+    """
+    dx, dy = se2_exp(ux, uy, theta, ARRAYS)
+    yaws = [np.asarray(yaw, dtype=float)]
+    for t in theta:
+        yaws.append(wrap_angle(yaws[-1] + t))
+    before = np.array(yaws[:-1])
+    tx, ty = _turned(np.cos(before), np.sin(before), dx, dy)
+    # x + t_0 + t_1 + ..., in order (accumulate adds row by row)
+    x = np.add.accumulate(np.vstack([np.reshape(x, (1, -1)), tx]))[-1]
+    y = np.add.accumulate(np.vstack([np.reshape(y, (1, -1)), ty]))[-1]
+    return x, y, yaws[-1]
 
 
 def yaw_of_quaternion(x, y, z, w):
@@ -53,11 +99,7 @@ class Odometry:
 
     def integrate(self, ux, uy, theta):
         """Add a body displacement (ux, uy, theta) = twist * dt, integrated on the arc."""
-        dx, dy = se2_exp(ux, uy, theta)
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        self.x += c * dx - s * dy
-        self.y += s * dx + c * dy
-        self.yaw = wrap_angle(self.yaw + theta)
+        self.x, self.y, self.yaw = _pose_step(self.x, self.y, self.yaw, ux, uy, theta)
 
     def update(self, displacement, twist):
         """Integrate one interval: its body displacement and the twist at its end."""

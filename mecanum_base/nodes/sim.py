@@ -206,7 +206,7 @@ class MecanumSim(Node):
         Moving it back, the periods the process has sent are published first.
         """
         apart = self.own_time and self.rate == 0.0 and (os.cpu_count() or 1) > 1
-        process = isinstance(self.fleet, FleetProcess)
+        process = self.fleet.separate
         if apart and not process:
             self.fleet = FleetProcess(self.fleet)
         elif process and not apart:
@@ -222,7 +222,7 @@ class MecanumSim(Node):
 
     def destroy_node(self):
         """End the physics process, if the fleet steps in one; destroy the node."""
-        if isinstance(self.fleet, FleetProcess):
+        if self.fleet is not None:
             self.fleet.close()
         super().destroy_node()
 

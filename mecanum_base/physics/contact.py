@@ -1,5 +1,5 @@
 """
-The base as bodies on a floor: rigid_body (no slip, exact) and roller_contact (slip). Numpy.
+The base as a body on a floor: what rigid_body and roller_contact share. Numpy.
 
 Frames. base_link (REP 103: x forward, y left, z up), the floor the plane z = 0 under it.
 Wheel i touches the floor at p_i: 1 front-right (b, -a), 2 front-left (b, a), 3 rear-left
@@ -63,21 +63,26 @@ Time step h (velocity level, semi-implicit; the impulse method of rigid-body sim
 The impulses only take energy out: nu+^T Mg (nu+ - nu_rot) = -h d |w+|^2 + x . C^T nu+ <= 0,
 since each impulse is zero or opposite its speed, so 1/2 |nu+|^2_Mg <= 1/2 |nu_rot|^2_Mg.
 
-Reduced forms (the fast paths; `ReducedForm`, simulated_base's `_rolling_steps` and
-`_fixed_steps`). While no roller slides along its axis, nu = E v, v = (vx, vy, wz),
-E = [I; G], G (4 x 3) the wheel speeds of a rolling body (w = G v; with c = 0, r_i = r and
-45 deg, G = J of eq. 4-7). If every roller rolls, each Phi_i is at its bound against its
-rolling, and step 3 is v+ = v + M_v^-1 (Mb (v_rot - v) + h (H^T f + G^T (u - d w))),
-M_v = E^T Mt E = Mb + (Iw + h d) G^T G: eq. 17 on the range of J plus the centripetal term
-and rolling resistance. If no roller rolls or slides, the base rolls straight, vy = wz = 0,
-w_i = vx / r_i. Each fast step checks that its mode still holds (a bound, a sign); the
-first step that does not takes the general solve.
+Reduced forms (the fast paths: `rolling_step`, `fixed_step`, laws over arrays with the
+robot axis last, a fleet's bases as columns, one base N = 1 through physics.kernel). While
+no roller slides along its axis, nu = E v, v = (vx, vy, wz), E = [I; G], G (4 x 3) the
+wheel speeds of a rolling body (w = G v; with c = 0, r_i = r and 45 deg, G = J of eq.
+4-7). If every roller rolls, each Phi_i is at its bound against its rolling, and step 3 is
+v+ = v + M_v^-1 (Mb (v_rot - v) + h (H^T f + G^T (u - d w))), M_v = E^T Mt E = Mb + (Iw +
+h d) G^T G: eq. 17 on the range of J plus the centripetal term and rolling resistance. If
+no roller rolls or slides, the base rolls straight, vy = wz = 0, w_i = vx / r_i. Each fast
+step checks that its mode still holds (a bound, a sign); the first step that does not
+takes the general solve.
 """
 
+from dataclasses import dataclass, fields
 import itertools
 import math
-from typing import NamedTuple, Tuple
 
+from mecanum_base.core.arrays import ARRAYS, compile_steps
+from mecanum_base.core.odometry import pose_step
+from mecanum_base.physics.body import Body
+from mecanum_base.physics.esc import pi_step
 import numpy as np
 
 GRAVITY = 9.80665  # standard gravity [m/s^2]
@@ -239,58 +244,248 @@ def solve_box(A, b, cap):
     return lam, clamped
 
 
-class ReducedForm(NamedTuple):
+@dataclass
+class FastPath:
     """
-    Hold the constants of the body models' fast paths, as Python floats.
+    The constants of the fast paths by name: arrays with the robot axis last.
 
-    simulated_base's _rolling_steps and _fixed_steps read them by name; row-major matrices
-    as tuples of rows.
-
-    Rolling (all rollers stick along their axes, w = G v): G (4 x 3), H (4 x 3, rho = H v),
-    M_v_inv (3 x 3, of M_v = Mb + (Iw + h d) G^T G), wheel_t (T's wheel entries -r_i t_ix),
-    wheel_k (1/(r_i s_ix): Lambda_i = that times Iw (w_i - w+_i) + h (u_i - d w+_i) +
-    wheel_t_i Phi_i). Loads: n0, n_ax, n_ay, transfer (whether they change with the
-    acceleration). Fixed (no roller slides or rolls: w_i = vx / r_i, vy = wz = 0):
-    inv_r (1/r_i), m_fixed = m + Iw sum 1/r_i^2, m_fixed_h = m + (Iw + h d) sum 1/r_i^2,
-    axes (s_ix, s_iy), arm_y (p_iy - c_y), track (2 b). Scalars: d, iw, m, c_rr, mu
-    (None in rigid_body: no bound), cx, cy, weight (m g).
+    One base's are built by its FloorContact (N = 1); a fleet stacks its bases' along that
+    axis (`stack`), a column each. Rolling (all rollers stick along their axes, w = G v):
+    G and H (3 x 4: w_i = sum_j G[j, i] v_j, rho_i likewise with H), C (3 x 8: the rows of
+    [H^T G^T]), M_v_inv (3 x 3, of M_v = Mb + (Iw + h d) G^T G), wheel_t (T's wheel entries
+    -r_i t_ix), wheel_k (1/(r_i s_ix): Lambda_i = that times Iw (w_i - w+_i) + h (u_i -
+    d w+_i) + wheel_t_i Phi_i). Loads: n0, n_ax, n_ay, weight. Fixed (no roller slides or
+    rolls: w_i = vx / r_i, vy = wz = 0): inv_r, m_fixed = m + Iw sum 1/r_i^2, m_fixed_h = m
+    + (Iw + h d) sum 1/r_i^2, sx, sy (the roller axes), arm (p_iy - c_y), track (2 b).
+    Bounds: cap_h = mu h per wheel (0 without a bound) and no_cap (inf without, else 0),
+    cap_s (mu h or inf), cap_t = c_rr h, rolling_floor (0, or -inf without rolling
+    resistance: no rolling sign to keep). The ESC's gains kp, ki_h = ki h, tmax. Flags (bool
+    per base): transfer (the loads follow the acceleration), resists (c_rr > 0), bounded
+    (roller_contact: friction bounds the rollers' axial impulses).
     """
 
-    G: Tuple
-    H: Tuple
-    M_v_inv: Tuple
-    wheel_t: Tuple
-    wheel_k: Tuple
-    n0: Tuple
-    n_ax: Tuple
-    n_ay: Tuple
-    transfer: bool
-    inv_r: Tuple
-    m_fixed: float
-    m_fixed_h: float
-    axes: Tuple
-    arm_y: Tuple
-    track: float
-    d: float
-    iw: float
-    m: float
-    c_rr: float
-    mu: object
-    cx: float
-    cy: float
-    weight: float
+    h: np.ndarray
+    G: np.ndarray
+    GH: np.ndarray
+    C: np.ndarray
+    swap_sign: np.ndarray
+    M_v_inv: np.ndarray
+    wheel_t: np.ndarray
+    wheel_k: np.ndarray
+    n0: np.ndarray
+    n_ax: np.ndarray
+    n_ay: np.ndarray
+    weight: np.ndarray
+    inv_r: np.ndarray
+    m_fixed: np.ndarray
+    m_fixed_h: np.ndarray
+    sx: np.ndarray
+    sy: np.ndarray
+    arm: np.ndarray
+    pair_sign: np.ndarray
+    track: np.ndarray
+    d: np.ndarray
+    iw: np.ndarray
+    m: np.ndarray
+    neg_crr: np.ndarray
+    cap_h: np.ndarray
+    no_cap: np.ndarray
+    cap_s: np.ndarray
+    cap_t: np.ndarray
+    rolling_floor: np.ndarray
+    com_arm: np.ndarray
+    kp: np.ndarray
+    ki_h: np.ndarray
+    tmax: np.ndarray
+    transfer: np.ndarray
+    resists: np.ndarray
+    bounded: np.ndarray
+
+    FLAGS = ('transfer', 'resists', 'bounded')
+
+    def __post_init__(self):
+        """Keep a flag the same for every base as one plain bool (a form, not a value)."""
+        for name in self.FLAGS:
+            value = getattr(self, name)
+            if not isinstance(value, bool) and (value.all() or not value.any()):
+                setattr(self, name, bool(value.all()))
+
+    @property
+    def size(self):
+        """Return the number of bases (the robot axis' length)."""
+        return self.h.shape[-1]
+
+    def _array(self, name):
+        """Return a field as an array with the robot axis (a plain-bool flag broadcast)."""
+        value = getattr(self, name)
+        return np.full(self.size, value) if isinstance(value, bool) else value
+
+    def values(self):
+        """Return the constants (not the flags) by name, as a dict."""
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if f.name not in self.FLAGS}
+
+    def flags(self):
+        """Return the flags of one base (N = 1) as plain bools, by name."""
+        return {name: bool(self._array(name)[0]) for name in self.FLAGS}
+
+    def columns(self, picks):
+        """Return the constants of the bases `picks` (indices along the robot axis)."""
+        return FastPath(**{f.name: np.ascontiguousarray(self._array(f.name)[..., picks])
+                           for f in fields(self)})
+
+    @staticmethod
+    def stack(paths):
+        """Return the bases' constants side by side (C order, the robot axis innermost)."""
+        return FastPath(**{f.name: np.ascontiguousarray(
+            np.concatenate([p._array(f.name) for p in paths], axis=-1))
+            for f in fields(FastPath)})
 
 
-def _rows(M):
-    return tuple(tuple(float(x) for x in row) for row in np.atleast_2d(M))
+# The laws ---------------------------------------------------------------------------------
+# Each written once over arrays with the robot axis last (core.arrays): c a FastPath (or
+# its fields by name), s the state by name: V = (vx, vy, wz) of the centre of mass, W the
+# wheel speeds, A the centre of mass's acceleration of the last step, Z the ESC
+# integrators, S their setpoints, o the rollers' rolling signs.
 
-
-class BodyModel:
+def loads(xp, c, ax, ay=None):
     """
-    One base on the floor, rigid_body or roller_contact: state nu, one step at a time.
+    Return the normal loads N_i (module docstring) for a centre of mass acceleration.
+
+    ay None: no sideways acceleration (the term left out, not added as zero).
+
+    A wheel whose load would be negative lifts and carries none; the others then carry the
+    weight between them, in proportion (the sum is always m g: the loads before clipping
+    sum to it, so what is kept is at least m g > 0).
+    """
+    N = c.n0 + c.n_ax * ax if ay is None else c.n0 + c.n_ax * ax + c.n_ay * ay
+
+    def shared_out():
+        kept = (N + abs(N)) * 0.5              # max(N, 0), exactly
+        return kept * (c.weight / xp.sum_rows(kept))
+    return xp.where_any(N < 0.0, shared_out, lambda: N)
+
+
+def rolling_step(xp, c, s):
+    """
+    One step in the mode 'rolling' (every roller sticks along its axis and rolls across it).
+
+    contact's step in v = (vx, vy, wz) only (w = G v), the ESCs unsaturated (esc.pi_step):
+        v+ = v + M_v^-1 (Mb (v_rot - v) + h (H^T f + G^T (u - d w))),
+    f_i = -c_rr N_i o_i the rolling resistance at its bound against the rolling, Mb (v_rot -
+    v) the frame's turn by wz h. ok fails where an ESC would saturate, (bounded) an impulse
+    Lambda_i would pass mu N_i h, or (resists) a roller's rolling speed rho+_i = H_i v+
+    would not keep its sign. Returns (ok, the new V, W, A, Z, U by name, the displacement
+    (ux, uy, theta) of base_link in the step).
+    """
+    h, V, w = c.h, s.V, s.W
+    z, u = pi_step(s.S, w, s.Z, c.kp, c.ki_h)
+    ok = abs(u) <= c.tmax                                 # per wheel, all four at the end
+    N = loads(xp, c, s.A[0], s.A[1]) if xp.flag(c.transfer) else c.n0
+    f = c.neg_crr * N * s.o
+    q = u - c.d * w
+    turn = V[2] * h
+    # Mb (v_rot - v) / m: (c - 1) (vx, vy) + s (vy, -vx), the frame turned by wz h
+    dr = (xp.cos(turn) - 1.0) * V[:2] + xp.sin(turn) * V[1::-1] * c.swap_sign
+    r = xp.sum_rows(c.C * xp.concat((f, q))[None], axis=1) * h     # h (H^T f + G^T q)
+    r = xp.concat((r[:2] + c.m * dr, r[2:]))
+    dv = xp.sum_rows(c.M_v_inv * r[None], axis=1)
+    nv = V + dv
+    if xp.flag(c.resists):
+        wr = xp.sum_rows(c.GH * nv[:, None], axis=0)      # w+ = G v+, rho+ = H v+
+        wn = wr[:4]
+        ok = ok & (wr[4:] * s.o > c.rolling_floor)
+    else:
+        wn = xp.sum_rows(c.G * nv[:, None], axis=0)      # w+ = G v+
+    if xp.flag(c.bounded):
+        lam = c.wheel_k * (c.iw * (w - wn) + h * (u - c.d * wn + c.wheel_t * f))
+        ok = ok & (abs(lam) <= c.cap_h * N + c.no_cap)
+    move = (nv + nv[2] * c.com_arm) * h      # base_link's twist (vx + wz c_y, vy - wz c_x, wz)
+    return xp.all_rows(ok), {'V': nv, 'W': wn, 'A': (dv[:2] - dr) / h, 'Z': z, 'U': u}, tuple(move)
+
+
+def fixed_step(xp, c, s):
+    """
+    One step in the mode 'fixed' (no roller slides or rolls: the base rolls straight).
+
+    Every contact point is at rest on the floor: vy = wz = 0, w_i = vx / r_i, and the step
+    reduces to
+        vx+ = (m_fixed vx + h sum u_i / r_i) / m_fixed_h
+    (the step's minimum along that line). The floor's forces hold it there if some sideways
+    force F_iy at each wheel keeps both impulses in their bounds: along the roller axis
+    |s_i . F_i| <= mu N_i h, across it |t_i . F_i| <= c_rr N_i h, with F_ix the wheel's own
+    (Iw (w_i - w+_i) + h (u_i - d w+_i)) / r_i. Sideways and in yaw the body does not
+    move, so F_1y + F_2y = -(F_3y + F_4y) = sum (p_iy - c_y) F_ix / (2 b): each wheel's
+    bounds give an interval of F_iy, each pair's sum must be reachable. ok fails there and
+    where an ESC would saturate. Returns as rolling_step.
+    """
+    h, vx, w = c.h, s.V[0], s.W
+    z, u = pi_step(s.S, w, s.Z, c.kp, c.ki_h)
+    N = loads(xp, c, s.A[0]) if xp.flag(c.transfer) else c.n0
+    nvx = (c.m_fixed * vx + h * xp.sum_rows(u * c.inv_r)) / c.m_fixed_h
+    wn = nvx * c.inv_r
+    Fx = (c.iw * (w - wn) + h * (u - c.d * wn)) * c.inv_r
+    front = xp.sum_rows(c.arm * Fx) / c.track
+    # |t . F| = |-sy Fx + sx Fy| <= c_rr N h;  |s . F| = |sx Fx + sy Fy| <= mu N h
+    syF, tN = c.sy * Fx, c.cap_t * N
+    lo, hi = (syF - tN) / c.sx, (syF + tN) / c.sx
+    if xp.flag(c.bounded):
+        sN, sxF = c.cap_s * N, c.sx * Fx
+        c1, c2 = (-sN - sxF) / c.sy, (sN - sxF) / c.sy
+        lo_s, hi_s = xp.maximum(lo, xp.minimum(c1, c2)), xp.minimum(hi, xp.maximum(c1, c2))
+        lo = xp.where(c.bounded, lambda: lo_s, lambda: lo)
+        hi = xp.where(c.bounded, lambda: hi_s, lambda: hi)
+    # the front pair's sideways force is front, the rear's -front: each within its sums
+    pair = front * c.pair_sign
+    ok = xp.all_rows((abs(u) <= c.tmax) & ~(lo > hi)) & xp.all_rows(
+        (lo[::2] + lo[1::2] <= pair) & (pair <= hi[::2] + hi[1::2]))
+    zero = xp.zeros_like(s.V[1:])
+    new = {'V': xp.concat((nvx[None], zero)), 'W': wn,
+           'A': xp.concat((((nvx - vx) / h)[None], zero[1:])), 'Z': z, 'U': u}
+    return ok, new, (nvx * h, zero[0], zero[0])
+
+
+FAST_STEPS = {'rolling': rolling_step, 'fixed': fixed_step}
+
+# The state of a fast step by name, and its size: the body's nu = (V, W), its acceleration,
+# the ESCs' integrators, torques and setpoints, the rolling signs (a fleet's batch stacks
+# these); for one base the step's kernel also carries the pose and the wheel speeds' sum.
+FAST_STATE = (('V', 3), ('W', 4), ('A', 2), ('Z', 4), ('U', 4), ('S', 4), ('o', 4))
+KERNEL_STATE = FAST_STATE + (('P', 3), ('SW', 4))
+_KERNELS = {}
+
+
+def _with_pose(law):
+    """Return the law's step for one base's kernel, with the pose and wheel angles in it."""
+    def step(xp, c, s):
+        ok, new, move = law(xp, c, s)
+        x, y, yaw = pose_step(s.P[0], s.P[1], s.P[2], *move, xp=xp)
+        new.update(P=xp.stack([x, y, yaw]), SW=s.SW + new['W'], S=s.S, o=s.o)
+        return ok, new
+    return step
+
+
+def kernel(mode, fast_path):
+    """Return the law of `mode` for one base with these flags, written out (core.arrays)."""
+    flags = fast_path.flags()
+    key = (mode,) + tuple(sorted(flags.items()))
+    if key not in _KERNELS:
+        _KERNELS[key] = compile_steps(
+            _with_pose(FAST_STEPS[mode]), fast_path.values(), flags,
+            {name: np.zeros((size, 1)) for name, size in KERNEL_STATE}, name=mode)
+    return _KERNELS[key]
+
+
+# The body ---------------------------------------------------------------------------------
+
+class FloorContact(Body):
+    """
+    One base on the floor (rigid_body, roller_contact): its state nu, stepped one at a time.
 
     Parameters by their schema names; wheel_radius is the nominal radius and
     actual_wheel_radius_scale the true radii over it, actual_roller_angle the rollers'.
+    bounded: whether friction bounds the rollers' axial impulses (roller_contact), or the
+    rollers never slide along their axes (rigid_body: sigma+ = 0 exactly).
 
     mode says what the last step (or set_state) found, for the fast paths: 'rolling' (no
     roller slides along its axis and every roller rolls, rolling_sign its direction, 0
@@ -298,16 +493,22 @@ class BodyModel:
     straight on its wheels) or None (anything else: the general step).
     """
 
-    MODELS = ('rigid_body', 'roller_contact')
+    bounded = True
+    PARAMETERS = ('mass', 'inertia_z', 'wheel_inertia', 'viscous_friction', 'wheel_radius',
+                  'half_track_width', 'half_wheelbase', 'friction_coefficient',
+                  'rolling_resistance', 'center_of_mass', 'actual_wheel_radius_scale',
+                  'actual_roller_angle')
 
-    def __init__(self, model, h, mass, inertia_z, wheel_inertia, viscous_friction,
+    @classmethod
+    def from_params(cls, p, h):
+        """Return the model of the parameters p (schema names; others ignored), step h."""
+        return cls(h, **{n: p[n] for n in cls.PARAMETERS if n in p})
+
+    def __init__(self, h, mass, inertia_z, wheel_inertia, viscous_friction,
                  wheel_radius, half_track_width, half_wheelbase, friction_coefficient,
                  rolling_resistance, center_of_mass, actual_wheel_radius_scale,
                  actual_roller_angle=(ROLLER_ANGLE,)):
-        if model not in self.MODELS:
-            raise ValueError('unknown model %r' % (model,))
-        self.model, self.h = model, float(h)
-        self.roller = model == 'roller_contact'
+        self.h = float(h)
         a, b = float(half_track_width), float(half_wheelbase)
         m, iz, iw = float(mass), float(inertia_z), float(wheel_inertia)
         self.mass, self.wheel_inertia = m, iw
@@ -346,17 +547,21 @@ class BodyModel:
         self.n_ax = -m * x * hc / (4 * b * b)
         self.n_ay = -m * y * hc / (4 * a * a)
         inv_r = 1.0 / self.radii
-        self.reduced = ReducedForm(
-            G=_rows(self.G), H=_rows(self.H), M_v_inv=_rows(np.linalg.inv(self.M_v)),
-            wheel_t=tuple(float(self.T[3 + i, i]) for i in range(4)),
-            wheel_k=tuple((1.0 / (self.radii * s[:, 0])).tolist()),
-            n0=tuple(self.n0.tolist()), n_ax=tuple(self.n_ax.tolist()),
-            n_ay=tuple(self.n_ay.tolist()), transfer=hc != 0.0 or not np.all(self.n0 > 0.0),
-            inv_r=tuple(inv_r.tolist()), m_fixed=m + iw * float(inv_r @ inv_r),
-            m_fixed_h=m + (iw + self.h * d_m) * float(inv_r @ inv_r), axes=_rows(s),
-            arm_y=tuple(d[:, 1].tolist()), track=2.0 * b, d=d_m, iw=iw, m=m,
-            c_rr=self.c_rr, mu=self.mu if self.roller else None, cx=cx, cy=cy,
-            weight=self.weight)
+        self._constants = dict(  # noqa: C408 - the FastPath's names
+            h=self.h, G=self.G.T, GH=np.hstack([self.G.T, self.H.T]),
+            C=np.hstack([self.H.T, self.G.T]), swap_sign=np.array([1.0, -1.0]),
+            M_v_inv=np.linalg.inv(self.M_v), wheel_t=np.diag(self.T[3:]),
+            wheel_k=1.0 / (self.radii * s[:, 0]), n0=self.n0, n_ax=self.n_ax, n_ay=self.n_ay,
+            weight=self.weight, inv_r=inv_r, m_fixed=m + iw * float(inv_r @ inv_r),
+            m_fixed_h=m + (iw + self.h * d_m) * float(inv_r @ inv_r), sx=s[:, 0], sy=s[:, 1],
+            arm=d[:, 1], track=2.0 * b, d=d_m, iw=iw, m=m, neg_crr=-self.c_rr,
+            cap_h=np.full(4, self.mu * self.h if self.bounded else 0.0),
+            no_cap=0.0 if self.bounded else math.inf,
+            cap_s=self.mu * self.h if self.bounded else math.inf, cap_t=self.c_rr * self.h,
+            rolling_floor=0.0 if self.c_rr else -math.inf, com_arm=np.array([cy, -cx, 0.0]),
+            pair_sign=np.array([1.0, -1.0]),
+            transfer=hc != 0.0 or not np.all(self.n0 > 0.0), resists=self.c_rr > 0.0,
+            bounded=self.bounded)
         self.nu = np.zeros(7)
         self.accel = np.zeros(2)       # centre of mass acceleration of the last step
         self.slip = np.zeros(4)        # sigma+ of the last step [m/s]
@@ -364,7 +569,21 @@ class BodyModel:
         self.impulse = np.zeros(4)     # Lambda of the last step [N s]
         self.rolling_impulse = np.zeros(4)  # Phi, rolling resistance, of the last step [N s]
         self._pattern = np.zeros(len(self.A))
-        self.mode, self.rolling_sign = 'fixed', (0.0,) * 4
+        self.mode, self.rolling_sign = 'fixed', np.zeros(4)
+        self._load_constants = self.fast_path(0.0, 0.0, 0.0)
+        self._fast_key = self._fast = None
+        self._kernels = {}
+
+    def carry(self, old):
+        """Take the motion of the model before: its twist and wheel speeds (and accel)."""
+        self.set_state(old.twist, old.wheel_speeds)
+        self.accel = np.array(old.accel, dtype=float)
+
+    def fast_path(self, kp, ki_h, tmax):
+        """Return the FastPath of this body with these ESC gains (N = 1)."""
+        values = dict(self._constants, kp=kp, ki_h=ki_h, tmax=tmax)
+        return FastPath(**{k: np.asarray(v, dtype=bool if k in FastPath.FLAGS else float)[
+            ..., None] for k, v in values.items()})
 
     def _jacobian(self, e, d):
         """Rows of e_i . v_c,i in nu: body (e_x, e_y, e . z x d_i), wheel i -r_i e_ix."""
@@ -387,6 +606,16 @@ class BodyModel:
     def wheel_speeds(self):
         """Return the four wheel speeds [rad/s]."""
         return self.nu[3:]
+
+    def set_wheel_speeds(self, w):
+        """Set the four wheel speeds [rad/s] (the body's velocity as it is)."""
+        self.nu[3:] = w
+        self._find_mode()
+
+    @property
+    def slip_speed(self):
+        """Each contact's slip speed along its roller axis in the last step [m/s]."""
+        return self.slip
 
     def set_state(self, twist, wheel_speeds):
         """Set base_link's twist and the wheel speeds (not projected: they may slip)."""
@@ -413,14 +642,14 @@ class BodyModel:
         if sliding is None:
             self._pattern = np.zeros(len(self.A))
             sliding = not np.all(np.abs(self.W.T @ self.nu) <= tol)
-        self.mode, self.rolling_sign = None, (0.0,) * 4
+        self.mode, self.rolling_sign = None, np.zeros(4)
         if sliding:
             return
         rho = self.T.T @ self.nu
         if self.c_rr == 0.0:
             self.mode = 'rolling'
         elif np.all(np.abs(rho) > tol):
-            self.mode, self.rolling_sign = 'rolling', tuple(np.sign(rho).tolist())
+            self.mode, self.rolling_sign = 'rolling', np.sign(rho)
         elif np.all(np.abs(rho) <= tol):
             self.mode = 'fixed'
 
@@ -430,19 +659,9 @@ class BodyModel:
         return 0.5 * float(self.nu @ (self.m_diag * self.nu))
 
     def loads(self, accel=None):
-        """
-        Return the normal loads N_i [N] for a centre of mass acceleration (default: last).
-
-        A wheel whose load would be negative lifts and carries none; the others then carry
-        the weight between them, in proportion (the sum is always m g).
-        """
+        """Return the normal loads N_i [N] for a centre of mass acceleration (default: last)."""
         ax, ay = self.accel if accel is None else accel
-        N = self.n0 + self.n_ax * ax + self.n_ay * ay
-        if np.all(N >= 0.0):
-            return N
-        N = np.maximum(N, 0.0)
-        total = float(N.sum())
-        return N * (self.weight / total) if total > 0.0 else np.full(4, self.weight / 4)
+        return loads(ARRAYS, self._load_constants, np.array([ax]), np.array([ay]))[:, 0]
 
     # Stepping ----------------------------------------------------------------------------
 
@@ -452,6 +671,68 @@ class BodyModel:
         out = nu.copy()
         out[0], out[1] = c * nu[0] + s * nu[1], -s * nu[0] + c * nu[1]
         return out
+
+    def move(self, q, u):
+        """
+        One step from the wheel angles q: (q+, base_link's displacement) (steps 1-4).
+
+        The wheel angles and the pose move with the new velocities.
+        """
+        self.step(u)
+        return q + self.h * self.nu[3:], tuple((self.h * self.twist).tolist())
+
+    def fast_steps(self, base, n):
+        """
+        Up to n steps of the mode the last step found (rolling_step, fixed_step), for one base.
+
+        The law written out for this base's flags (`kernel`), the ESC and the pose in it;
+        stops before the first step that leaves the mode (that one takes `move`).
+        """
+        if self.mode is None:
+            return 0
+        fast = self.constants(base.esc_gains)
+        steps = self._kernels.get(self.mode)
+        if steps is None:
+            steps = self._kernels[self.mode] = kernel(self.mode, fast)
+        pose = base.pose
+        done, s = steps(n, self._fast_values, self.fast_state(base) + [
+            pose.x, pose.y, pose.yaw, 0.0, 0.0, 0.0, 0.0])
+        if done:
+            s = np.array(s)
+            self.take(base, done, s[0:7], s[7:9], s[9:13], s[13:17], s[25:28].tolist(),
+                      s[28:32])
+        return done
+
+    def __getstate__(self):
+        """Pickle without the kernels (generated code: written out again where needed)."""
+        return dict(self.__dict__, _kernels={})
+
+    def constants(self, esc_gains):
+        """Return the FastPath of this body with the base's ESC gains (kept while they are)."""
+        if self._fast_key is not esc_gains:
+            self._fast_key, self._fast = esc_gains, self.fast_path(*esc_gains)
+            self._kernels = {}    # by mode (the flags do not change with the gains)
+            self._fast_values = tuple(np.concatenate(
+                [np.ravel(v) for v in self._fast.values().values()]).tolist())
+        return self._fast
+
+    def fast_state(self, base):
+        """Return the state of a fast step (FAST_STATE's order) as a list of floats."""
+        return (self.nu.tolist() + self.accel.tolist() + base.z.tolist() + base.u.tolist()
+                + base.setpoint.tolist() + self.rolling_sign.tolist())
+
+    def take(self, base, done, nu, accel, z, u, pose, wheel_sums):
+        """
+        Take the state after `done` fast steps: nu, accel, the ESCs' z and u, the pose.
+
+        Taken here or by a fleet's batch (physics.fleet) for many bases at once: float
+        arrays, kept as given; the wheel angles move by h times the sum of the steps' wheel
+        speeds.
+        """
+        self.nu, self.accel, base.z, base.u = nu, accel, z, u
+        base.q = base.q + self.h * wheel_sums
+        base.pose.x, base.pose.y, base.pose.yaw = pose
+        base.steps += done
 
     def step(self, u):
         """
@@ -470,7 +751,7 @@ class BodyModel:
         y_star = nu_star * self.m_step_sqrt
         n = len(self._pattern)
         cap = np.full(n, math.inf)
-        if self.roller:
+        if self.bounded:
             cap[:4] = self.mu * N * h
         if n > 4:
             cap[4:] = self.c_rr * N * h

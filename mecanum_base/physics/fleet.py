@@ -7,29 +7,29 @@ robot axis): feedback as (N, 4) arrays in wheel order, poses and twists as (N, 3
 
 The bases do not collide or touch each other: each rolls on the same flat floor as if it
 were alone. Each SimulatedBase keeps its own state; every feedback period the fleet steps
-the bases whose body model (rigid_body, roller_contact) is on a fast path together, as
-arrays over the robot axis: at the start of the period it gathers their states into
-arrays, steps them all at once with numpy's elementwise operations, in the scalar code's
-order (SimulatedBase._rolling_steps and _fixed_steps, Odometry.integrate), and hands each
-its state back at the end. A base whose step fails a fast-path check (an ESC would
-saturate, a contact slide, a roller start or stop rolling) takes that step on its own
-general path and the rest of the period on its own; it rejoins at the next period if its
-mode allows. Every base so gets bit for bit what it would alone (tested), and the physics
-cost per base falls as N grows (bench/fleet.py). The paper model's bases, and any mode
-fewer than MIN_BATCH bases are in, step one by one.
+the bases whose floor model (rigid_body, roller_contact) is in a fast mode together: the
+mode's law (physics.contact's rolling_step, fixed_step, the ESC's pi_step in it) on arrays
+whose columns are the bases, their constants a FastPath stacked over the robot axis; the
+poses after the period by core.odometry.pose_steps. A base alone runs the same laws,
+written out for one base (core.arrays), so a base whose step fails a check (an ESC would
+saturate, a contact slide, a roller start or stop rolling) leaves the arrays before that
+step, takes it on its own general path and the rest of the period on its own, and rejoins
+at the next period if its mode allows. Every base so gets bit for bit what it would alone
+(tested), and the physics cost per base falls as N grows (bench/fleet.py). The paper
+model's bases, and any mode fewer than MIN_BATCH bases are in, step one by one.
 
 One base is the N = 1 case: a Fleet of one steps and reports exactly what its one
 SimulatedBase does, bit for bit (mecanum_sim always runs a Fleet). The bases share the
 clock, so `physics_rate` and `feedback_rate` are the fleet's (SHARED); every other model
 parameter may be each base's own.
-
-np.sin and np.cos give math.sin's and math.cos's floats on this machine (the equality
-tests hold the arrays to it).
 """
 
+import abc
 from collections import namedtuple
-import math
 
+from mecanum_base.core.arrays import ARRAYS
+from mecanum_base.core.odometry import pose_steps
+from mecanum_base.physics.contact import FAST_STATE, FAST_STEPS, FastPath
 from mecanum_base.physics.simulated_base import NAMES, SimulatedBase
 import numpy as np
 
@@ -45,7 +45,83 @@ Counts = namedtuple('Counts', 'saturated_steps slip_steps')
 Counts.__doc__ = """Each base's counts since its start: steps saturated (N,), slid (N, 4)."""
 
 
-class Fleet:
+class FleetInterface(abc.ABC):
+    """
+    What mecanum_sim steps and reads: a Fleet here, or one in a process of its own.
+
+    Fleet steps its bases in this process; fleet_process.FleetProcess in a worker process,
+    a few periods ahead (`separate`). The node uses only what is here: the bases by index
+    (set_setpoint, stop, configure), the clock (time, h, period_steps, advance) and each
+    period's outputs (feedback, poses, twists, counts, take_slip_peaks), arrays with the
+    robot axis first; queued and close where the stepping is elsewhere.
+    """
+
+    separate = False   # whether the bases step in a process of their own
+
+    @abc.abstractmethod
+    def __len__(self):
+        """Return the number of bases."""
+
+    @abc.abstractmethod
+    def set_setpoint(self, i, w):
+        """Command base i's four ESCs [rad/s], wheel order."""
+
+    def stop(self, i):
+        """Set base i's ESC setpoints to zero (their failsafe)."""
+        self.set_setpoint(i, (0.0, 0.0, 0.0, 0.0))
+
+    @abc.abstractmethod
+    def configure(self, i, **params):
+        """Give base i new parameter values (SimulatedBase's names)."""
+
+    @property
+    @abc.abstractmethod
+    def time(self):
+        """Return the simulated time [s]."""
+
+    @property
+    @abc.abstractmethod
+    def h(self):
+        """Return the physics step [s]."""
+
+    @property
+    @abc.abstractmethod
+    def period_steps(self):
+        """Return the physics steps in one feedback period."""
+
+    @abc.abstractmethod
+    def advance(self):
+        """Run (or take) one feedback period of every base."""
+
+    @abc.abstractmethod
+    def feedback(self):
+        """Return every base's encoder report as a Feedback, (N, 4) each."""
+
+    @abc.abstractmethod
+    def poses(self):
+        """Return the true poses, (N, 3): x, y [m] and yaw [rad] on the floor."""
+
+    @abc.abstractmethod
+    def twists(self):
+        """Return the true body twists in each base_link, (N, 3): vx, vy [m/s], wz [rad/s]."""
+
+    @abc.abstractmethod
+    def counts(self):
+        """Return each base's steps saturated (N,) and each contact's steps slid (N, 4)."""
+
+    @abc.abstractmethod
+    def take_slip_peaks(self):
+        """Return each contact's largest |slip speed| since the last call [m/s], (N, 4)."""
+
+    def queued(self):
+        """Return how many periods were stepped ahead and are not taken yet."""
+        return 0
+
+    def close(self):
+        """Release what the stepping holds (a process): nothing here."""
+
+
+class Fleet(FleetInterface):
     """N SimulatedBase on one clock; parameters of each as SimulatedBase's, by name."""
 
     def __init__(self, robots, min_batch=MIN_BATCH):
@@ -118,51 +194,49 @@ class Fleet:
         """Command base i's four ESCs [rad/s], wheel order."""
         self.bases[i].set_setpoint(w)
 
-    def stop(self, i):
-        """Set base i's ESC setpoints to zero (their failsafe)."""
-        self.bases[i].set_setpoint((0.0, 0.0, 0.0, 0.0))
-
     def advance(self):
         """
         Run one feedback period of physics steps on every base.
 
-        One base: its own advance. More: the bodies in the rolling mode step together as
-        arrays (`_Rolling`), those in the fixed mode too (`_Fixed`), when at least
-        min_batch are; every other base on its own.
+        One base: its own advance. More: the floor models in each fast mode step together
+        as arrays (`_Batch`) when at least min_batch are; every other base on its own.
         """
         if len(self.bases) == 1:
             self.bases[0].advance()
             return
-        table = self._fast_table()
-        batches = {'rolling': ([], []), 'fixed': ([], [])}
-        row = 0
-        for base in self.bases:
-            body = base.body
-            if body is not None:
-                if body.mode == 'rolling' or (
-                        body.mode == 'fixed' and table['fixed_batch'][row]):
-                    picks, members = batches[body.mode]
-                    picks.append(row)
-                    members.append(base)
-                else:
-                    base.advance()
-                row += 1
+        table, columns = self._fast_table()
+        batches = {mode: ([], []) for mode in FAST_STEPS}
+        for base, column in zip(self.bases, columns):
+            mode = base.body.mode if column is not None else None
+            if mode in batches:
+                batches[mode][0].append(column)
+                batches[mode][1].append(base)
             else:
                 base.advance()
-        for mode, batch in (('rolling', _Rolling), ('fixed', _Fixed)):
-            picks, members = batches[mode]
+        for mode, (picks, members) in batches.items():
             if len(members) >= self.min_batch:
-                batch(table, picks, members).run(self.period_steps)
+                _Batch(mode, table, picks, members).run(self.period_steps)
             else:
                 for base in members:
                     base.advance()
 
     def _fast_table(self):
-        """Return the bases' constants of the fast paths, rebuilt when a model was."""
+        """
+        Return the floor models' FastPath stacked (a column each), and each base's column.
+
+        Rebuilt when a model or its ESC gains were; a paper base has no column (None).
+        """
         key = [(b.body, b.esc_gains) for b in self.bases]
         if len(key) != len(self._table_key) or any(
                 a[0] is not b[0] or a[1] is not b[1] for a, b in zip(key, self._table_key)):
-            self._table, self._table_key = _fast_table(self.bases), key
+            floor = [b for b in self.bases if hasattr(b.body, 'fast_state')]
+            table = FastPath.stack([b.body.constants(b.esc_gains) for b in floor]) \
+                if floor else None
+            columns, k = [], 0
+            for b in self.bases:
+                columns.append(k if hasattr(b.body, 'fast_state') else None)
+                k += columns[-1] is not None
+            self._table, self._table_key = (table, columns), key
         return self._table
 
     # Outputs ---------------------------------------------------------------------------
@@ -183,6 +257,10 @@ class Fleet:
         """Return the true body twists in each base_link, (N, 3): vx, vy [m/s], wz [rad/s]."""
         return np.array([b.twist for b in self.bases])
 
+    def body_states(self):
+        """Return each base's BodyState after the last step (physics.body), a list."""
+        return [b.body_state() for b in self.bases]
+
     def counts(self):
         """Return each base's steps saturated (N,) and each contact's steps slid (N, 4)."""
         return Counts(np.array([b.saturated_steps for b in self.bases]),
@@ -202,35 +280,36 @@ class Fleet:
         return np.array(peaks)
 
 
+class _State:
+    """A fast step's state by name (FAST_STATE), arrays with the robot axis last."""
+
+    def __init__(self, **arrays):
+        self.__dict__.update(arrays)
+
+
 class _Batch:
     """
-    Bases in one fast-path mode, stepped together: column j of every array is bases[j].
+    Bases in one fast mode, stepped together: column j of every array is bases[j].
 
-    Each step is SimulatedBase's fast-path step written on arrays over the robot axis (the
-    last): every operation the scalar code's, elementwise and in its order, with each base's
-    own constants (ReducedForm, ESC gains) as columns, so each column gets exactly the
-    floats its base would. A base whose step fails a check (an ESC would saturate, a contact
-    slide, a roller start or stop rolling) leaves before that step: its state goes back to
+    Each step is the mode's law (physics.contact) on arrays over the robot axis, with each
+    base's own constants as columns, so each column gets exactly the floats its base would
+    alone. A base whose step fails a check leaves before that step: its state goes back to
     it, and it takes that step on the general path and the rest of the period on its own
-    (SimulatedBase.advance). The pose is integrated at the end (or on leaving) from each
-    step's displacement, as Odometry.integrate does, step by step.
+    (SimulatedBase.advance). The poses are moved at the end (or on leaving) from each
+    step's displacement (core.odometry.pose_steps).
     """
 
-    STATE = ('Z', 'S', 'q', 'N', 'W', 'SW', 'U')
-
-    def __init__(self, table, picks, bases):
+    def __init__(self, mode, table, picks, bases):
+        self.law = FAST_STEPS[mode]
         self.bases = bases
-        every = len(picks) == len(table['m'])
-        # C order, the robot axis innermost (what _in_order's sums need)
-        self.c = {k: np.ascontiguousarray(v[..., picks])
-                  if isinstance(v, np.ndarray) and not every else v for k, v in table.items()}
-        self.h = table['h']
-        self.S = _columns([b.setpoint for b in bases])
-        self.Z = _columns([b.z for b in bases])
-        self.q = _columns([b.q for b in bases])
-        self.pose = [b.pose for b in bases]
-        self.SW = np.zeros_like(self.Z)
-        self.U = self.W = self.N = None
+        self.c = table if len(picks) == table.h.shape[-1] else table.columns(picks)
+        rows = np.array([b.body.fast_state(b) for b in bases]).T      # (state, B)
+        self.s, k = {}, 0
+        for name, size in FAST_STATE:
+            self.s[name] = np.ascontiguousarray(rows[k:k + size])
+            k += size
+        self.pose = np.array([(b.pose.x, b.pose.y, b.pose.yaw) for b in bases]).T
+        self.SW = np.zeros((4, len(bases)))
         self.moves = []          # (ux, uy, theta) of each step taken, each (B,)
         self.done = 0
 
@@ -240,298 +319,54 @@ class _Batch:
             while self.done < n and self.bases:
                 self._step(n)
             if self.bases and self.done:
-                self._hand_back(range(len(self.bases)), *self._poses())
+                self._hand_back(range(len(self.bases)), self._poses())
 
-    def _esc_and_loads(self):
-        """
-        Run the ESCs' PI law on the wheel speeds W: (integrators, torques, unsaturated, loads).
+    def _step(self, n):
+        ok, new, move = self.law(ARRAYS, self.c, _State(**self.s))
+        if not ok.all():
+            keep = ok
+            self._leave(np.flatnonzero(~keep).tolist(), n)
+            if not keep.any():
+                return
+            new = {k: v[..., keep] for k, v in new.items()}
+            move = tuple(m[keep] for m in move)
+        self.s.update(new)
+        self.moves.append(move)
+        self.SW += new['W']
+        self.done += 1
 
-        As SimulatedBase's fast paths: y = z + ki h e, u = kp e + y, e = s - w; the loads
-        from the last step's acceleration (= body.loads()) where any base has load transfer.
-        """
-        c = self.c
-        e = self.S - self.W
-        y = self.Z + c['ki_h'] * e
-        u = c['kp'] * e + y
-        return y, u, np.abs(u) <= c['tmax'], self._loads() if c['any_transfer'] else self.N
-
-    def _lifted(self, N, accel):
-        """Give a base with a wheel that would lift its loads as body.loads does."""
-        if N.min() < 0.0:
-            for j in np.flatnonzero((N < 0.0).any(axis=0)).tolist():
-                N[:, j] = self.bases[j].body.loads(
-                    self._load_accel([float(a[j]) for a in accel]))
-        return N
-
-    def _checked(self, ok, n, new):
-        """
-        Send the bases whose step failed a check (ok, 4 x B) off; return new of the rest.
-
-        new: the step's new arrays, all bases; None when no base is left.
-        """
-        if ok.all():
-            return new
-        keep = ok.all(axis=0)
-        self._leave(np.flatnonzero(~keep).tolist(), n)
-        if not keep.any():
-            return None
-        return [a[..., keep] for a in new]
-
-    def _poses(self):
-        """Every base's pose after the steps taken: Odometry.integrate's floats, in arrays."""
-        ux, uy, th = (np.array(m) for m in zip(*self.moves))        # (steps, B)
-        # se2_exp: sin(t)/t and sin(t/2) sinc(t/2), the series where |t| < 1e-4
-        sinc = np.where(np.abs(th) < 1e-4, 1.0 - th * th / 6.0, np.sin(th) / th)
-        half = 0.5 * th
-        cc = np.sin(half) * np.where(np.abs(half) < 1e-4, 1.0 - half * half / 6.0,
-                                     np.sin(half) / half)
-        dx, dy = sinc * ux - cc * uy, cc * ux + sinc * uy
-        yaw = [np.array([p.yaw for p in self.pose])]
-        for t in th:  # wrap_angle(yaw + theta), step by step
-            yaw.append((yaw[-1] + t + math.pi) % (2.0 * math.pi) - math.pi)
-        yaws = np.array(yaw[:-1])
-        c, s = np.cos(yaws), np.sin(yaws)
-        # x += c dx - s dy, y += s dx + c dy, step by step (accumulate adds in order)
-        x = np.add.accumulate(np.vstack([[p.x for p in self.pose], c * dx - s * dy]))[-1]
-        y = np.add.accumulate(np.vstack([[p.y for p in self.pose], s * dx + c * dy]))[-1]
-        return x.tolist(), y.tolist(), yaw[-1].tolist()
+    def _poses(self, columns=slice(None)):
+        """Return the poses (3, B) of the bases (columns) after the steps taken."""
+        x, y, yaw = self.pose[:, columns]
+        if not self.moves:
+            return np.array([x, y, yaw])
+        ux, uy, theta = (np.array(m)[:, columns] for m in zip(*self.moves))  # (steps, B)
+        return np.array(pose_steps(x, y, yaw, ux, uy, theta))
 
     def _leave(self, out, n):
         """Bases `out` fail this step's checks: back to them, the general step, on alone."""
+        if self.done:
+            self._hand_back(out, self._poses(out))
         for j in out:
-            self._send_off(j)
             self.bases[j].step()
             if n - self.done > 1:
                 self.bases[j].advance(n - self.done - 1)
-        gone = set(out)
-        keep = [j for j in range(len(self.bases)) if j not in gone]
-        self.bases = [self.bases[j] for j in keep]
-        self.pose = [self.pose[j] for j in keep]
-        self.c = {k: np.ascontiguousarray(v[..., keep]) if isinstance(v, np.ndarray) else v
-                  for k, v in self.c.items()}
+        keep = np.ones(len(self.bases), dtype=bool)
+        keep[out] = False
+        self.bases = [b for b, k in zip(self.bases, keep) if k]
+        self.c = self.c.columns(np.flatnonzero(keep))
+        self.s = {k: v[..., keep] for k, v in self.s.items()}
+        self.pose, self.SW = self.pose[:, keep], self.SW[:, keep]
         self.moves = [tuple(a[keep] for a in m) for m in self.moves]
-        for name in self.STATE:
-            a = getattr(self, name)
-            if a is not None:
-                setattr(self, name, a[..., keep])
 
-    def _send_off(self, j):
-        """Hand bases[j] its state and pose after the steps taken (Odometry.integrate)."""
-        if self.done:
-            self._hand_back([j])
-            for ux, uy, th in self.moves:
-                self.bases[j].pose.integrate(float(ux[j]), float(uy[j]), float(th[j]))
-
-    def _hand_back(self, columns, x=None, y=None, yaw=None):
+    def _hand_back(self, columns, poses):
         """Hand the state after the steps taken back to bases[j] for j in columns."""
-        nu, accel, sums = self._nu_accel_sums()
-        q = (self.q + self.h * sums).T.copy()
-        nu, accel, z, u = nu.T.copy(), accel.T.copy(), self.Z.T.copy(), self.U.T.copy()
-        for j in columns:
-            self.bases[j].take_fast_steps(
-                self.done, nu[j], accel[j], q[j], z[j], u[j],
-                None if x is None else (x[j], y[j], yaw[j]))
-
-
-class _Rolling(_Batch):
-    """SimulatedBase._rolling_steps on arrays (mode 'rolling')."""
-
-    STATE = _Batch.STATE + ('V', 'A', 'o', 'cos', 'sin')
-    SIGN = np.array([[1.0], [-1.0]])
-
-    def __init__(self, table, picks, bases):
-        super().__init__(table, picks, bases)
-        self.V = _columns([b.body.nu[:3] for b in bases])           # vx, vy, wz
-        self.A = _columns([b.body.accel for b in bases])            # ax, ay
-        self.o = _columns([b.body.rolling_sign for b in bases])
-        c, (vx, vy, wz) = self.c, self.V
-        self.N = self._loads()
-        self.W = c['Gx'] * vx + c['Gy'] * vy + c['Gw'] * wz          # w = G v
-        th = wz * self.h
-        self.cos, self.sin = np.cos(th), np.sin(th)
-
-    @staticmethod
-    def _load_accel(accel):
-        return accel
-
-    def _loads(self):
-        c = self.c
-        return self._lifted(c['n0'] + c['nx'] * self.A[0] + c['ny'] * self.A[1], self.A)
-
-    def _step(self, n):
-        c, h, V, w = self.c, self.h, self.V, self.W
-        y, u, ok, N = self._esc_and_loads()  # the ESCs on w = G v (the last step's w+)
-        # rolling resistance at its bound, against the rolling: f_i = -c_rr N_i o_i
-        f = c['neg_crr'] * N * self.o
-        q = u - c['d'] * w
-        # the frame turns by wz h: Mb (v_rot - v), (c - 1) (vx, vy) + s (vy, -vx)
-        dr = (self.cos - 1.0) * V[:2] + self.sin * V[1::-1] * self.SIGN
-        # H^T f + G^T q, its terms summed in order (_in_order)
-        r = _in_order(c['C'] * np.concatenate((f, q)), axis=1)
-        r *= h
-        r[:2] += c['m'] * dr
-        dv = _in_order(c['M_v_inv'] * r, axis=1)
-        nv = V + dv
-        wr = _in_order(c['GH'] * nv[:, None], axis=0)   # w+ = G v+, rho+ = H v+, in order
-        wn = wr[:4]
-        ok &= wr[4:] * self.o > c['rolling_floor']     # a roller would stop rolling
-        # a contact would slide: Lambda_i = k_i (Iw (w_i - w+_i) + h (u_i - d w+_i + t_i f_i))
-        lam = c['k'] * (c['iw'] * (w - wn) + h * (u - c['d'] * wn + c['t'] * f))
-        ok &= np.abs(lam) <= c['cap_h'] * N + c['no_cap']
-        new = self._checked(ok, n, (nv, dv, y, u, wn, dr, N))
-        if new is None:
-            return
-        nv, dv, self.Z, self.U, self.W, dr, self.N = new
-        self.A = (dv[:2] - dr) / h
-        self.V = nv
-        move = (nv + nv[2] * self.c['com']) * h
-        self.moves.append(tuple(move))
-        self.cos, self.sin = np.cos(move[2]), np.sin(move[2])   # the next step's turn
-        self.SW += self.W
-        self.done += 1
-
-    def _nu_accel_sums(self):
-        return np.concatenate((self.V, self.W)), self.A, self.SW
-
-
-class _Fixed(_Batch):
-    """SimulatedBase._fixed_steps on arrays (mode 'fixed')."""
-
-    STATE = _Batch.STATE + ('vx', 'ax')
-
-    def __init__(self, table, picks, bases):
-        super().__init__(table, picks, bases)
-        self.vx = np.array([b.body.nu[0] for b in bases])
-        self.ax = np.array([b.body.accel[0] for b in bases])
-        self.N = self._loads()
-        self.W = self.vx * self.c['inv_r']
-        self.zero = np.zeros(len(bases))
-        self.all_roller = bool(self.c['roller'].all())
-
-    @staticmethod
-    def _load_accel(accel):
-        return (accel[0], 0.0)
-
-    def _loads(self):
-        return self._lifted(self.c['n0'] + self.c['nx'] * self.ax, (self.ax,))
-
-    def _step(self, n):
-        c, h, vx, w = self.c, self.h, self.vx, self.W
-        k = c['inv_r']
-        y, u, ok, N = self._esc_and_loads()
-        uk = u * k
-        nvx = (c['m_fixed'] * vx + h * _in_order(uk)) / c['m_fixed_h']
-        wn = nvx * k
-        Fx = (c['iw'] * (w - wn) + h * (u - c['d'] * wn)) * k
-        front = _in_order(c['arm'] * Fx) / c['track']
-        # |t . F| = |-sy Fx + sx Fy| <= c_rr N h;  |s . F| = |sx Fx + sy Fy| <= mu N h
-        syF, tN = c['sy'] * Fx, c['cap_t'] * N
-        lo, hi = (syF - tN) / c['sx'], (syF + tN) / c['sx']
-        if c['any_roller']:
-            sN, sxF = c['cap_s'] * N, c['sx'] * Fx
-            c1, c2 = (-sN - sxF) / c['sy'], (sN - sxF) / c['sy']
-            lo_s, hi_s = np.maximum(lo, np.minimum(c1, c2)), np.minimum(hi, np.maximum(c1, c2))
-            if self.all_roller:
-                lo, hi = lo_s, hi_s
-            else:
-                lo, hi = np.where(c['roller'], lo_s, lo), np.where(c['roller'], hi_s, hi)
-        ok &= ~(lo > hi)
-        ok &= (lo[0] + lo[1] <= front) & (front <= hi[0] + hi[1]) \
-            & (lo[2] + lo[3] <= -front) & (-front <= hi[2] + hi[3])
-        new = self._checked(ok, n, (vx, nvx, y, u, wn, N))
-        if new is None:
-            return
-        vx, nvx, self.Z, self.U, self.W, self.N = new
-        self.ax = (nvx - vx) / h
-        self.vx = nvx
-        zero = self.zero[:len(nvx)]
-        self.moves.append((nvx * h, zero, zero))
-        self.SW += nvx
-        self.done += 1
-
-    def _nu_accel_sums(self):
-        z = np.zeros((2, len(self.vx)))
-        return (np.concatenate((self.vx[None], z, self.W)), np.concatenate(
-            (self.ax[None], z[:1])), self.SW * self.c['inv_r'])
-
-
-def _columns(rows):
-    """Stack one row per base as the columns of a C-ordered array (the robot axis last)."""
-    return np.ascontiguousarray(np.array(rows).T)
-
-
-def _in_order(a, axis=0):
-    """
-    Sum a along an axis (not the last, the robot axis) in order: a[0] + a[1] + ...
-
-    numpy's add.reduce over an outer axis of a C-ordered array adds in order, a slice at a
-    time; over a single column (one base) it may sum pairwise, so that one is written out.
-    """
-    if a.shape[-1] > 1 and a.flags.c_contiguous:
-        return np.add.reduce(a, axis=axis)
-    a = np.moveaxis(a, axis, 0)
-    out = a[0] + a[1]
-    for term in a[2:]:
-        out += term
-    return out
-
-
-def _fast_table(bases):
-    """Each body model's constants of the fast paths as columns, a column each."""
-    cols = []
-    for base in (b for b in bases if b.body is not None):
-        f, h = base.body.reduced, base.h
-        kp, ki_h, tmax = base.esc_gains
-        G, H, M = np.array(f.G), np.array(f.H), np.array(f.M_v_inv)
-        axes = np.array(f.axes)
-        roller = f.mu is not None
-        cols.append({
-            'Gx': G[:, 0],
-            'Gy': G[:, 1],
-            'Gw': G[:, 2],
-            'GH': np.vstack([G, H]).T,
-            'C': np.hstack([H.T, G.T]),
-            'M_v_inv': M,
-            't': np.array(f.wheel_t),
-            'k': np.array(f.wheel_k),
-            'n0': np.array(f.n0),
-            'nx': np.array(f.n_ax),
-            'ny': np.array(f.n_ay),
-            'd': f.d,
-            'iw': f.iw,
-            'm': f.m,
-            'kp': kp,
-            'ki_h': ki_h,
-            'tmax': tmax,
-            'neg_crr': -f.c_rr,
-            # the scalar code's checks skipped: a floor / cap every number passes
-            'rolling_floor': np.full(4, 0.0 if f.c_rr else -math.inf),
-            'cap_h': f.mu * h if roller else 0.0,
-            'no_cap': 0.0 if roller else math.inf,
-            'com': [f.cy, -f.cx, 0.0],
-            'transfer': f.transfer,
-            'inv_r': np.array(f.inv_r),
-            'm_fixed': f.m_fixed,
-            'm_fixed_h': f.m_fixed_h,
-            'arm': np.array(f.arm_y),
-            'track': f.track,
-            'sx': axes[:, 0],
-            'sy': axes[:, 1],
-            'cap_s': f.mu * h if roller else math.inf,
-            'cap_t': f.c_rr * h,
-            'roller': roller,
-            # the fixed path's bound along the roller axes needs sy != 0 (else: alone)
-            'fixed_batch': not roller or bool(np.all(axes[:, 1] != 0.0)),
-        })
-    if not cols:
-        return {}
-    # the robot axis last: (..., B)
-    table = {k: np.moveaxis(np.array([col[k] for col in cols]), 0, -1).copy()
-             for k in cols[0]}
-    table['h'] = bases[0].h
-    table['any_transfer'] = bool(table['transfer'].any())
-    table['any_roller'] = bool(table['roller'].any())
-    return table
+        s = self.s
+        rows = np.vstack([s['V'], s['W'], s['A'], s['Z'], s['U'], self.SW]).T.copy()
+        for k, j in enumerate(columns):
+            row = rows[j]
+            self.bases[j].body.take(self.bases[j], self.done, row[:7], row[7:9], row[9:13],
+                                    row[13:17], poses[:, k].tolist(), row[17:])
 
 
 def _same(a, b):

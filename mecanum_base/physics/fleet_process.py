@@ -30,7 +30,7 @@ import pickle
 import signal
 import traceback
 
-from mecanum_base.physics.fleet import Counts, Feedback
+from mecanum_base.physics.fleet import Counts, Feedback, FleetInterface
 import numpy as np
 
 _ROWS, _FLEET, _ERROR = b'R', b'F', b'E'  # what the worker sends, its first byte
@@ -111,8 +111,10 @@ class WorkerError(RuntimeError):
     """The worker process failed: its traceback, or that it died."""
 
 
-class FleetProcess:
+class FleetProcess(FleetInterface):
     """A Fleet in a worker process: the node's view of it, one period at a time."""
+
+    separate = True
 
     def __init__(self, fleet, batch=16, ahead=3):
         """Move `fleet` into a new worker process (it is pickled: this one no longer steps)."""
@@ -140,6 +142,7 @@ class FleetProcess:
         child.close()
 
     def __len__(self):
+        """Return the number of bases."""
         return self.n
 
     # What the node asks ------------------------------------------------------------------
@@ -148,13 +151,14 @@ class FleetProcess:
         """Command base i's ESCs [rad/s]: sent with the next credit, the last one wins."""
         self._ops['setpoint', i] = [float(x) for x in w]
 
-    def stop(self, i):
-        """Set base i's setpoints to zero (their failsafe)."""
-        self.set_setpoint(i, (0.0, 0.0, 0.0, 0.0))
-
     def configure(self, i, **params):
-        """Give base i new parameter values (sent with the next credit, merged till then)."""
+        """
+        Give base i new parameter values (sent with the next credit, merged till then).
+
+        Returns the names given: which of them change a value, the worker finds.
+        """
         self._ops.setdefault(('configure', i), {}).update(params)
+        return sorted(params)
 
     # Time and outputs --------------------------------------------------------------------
 
