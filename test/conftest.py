@@ -1,16 +1,128 @@
-"""pytest fixtures: one rclpy context per run, a test node per test, node processes."""
+"""pytest fixtures and the two lanes of the suite (scripts/test --fast, and everything)."""
 
 import itertools
+import multiprocessing.process
 import os
+import sys
 
 import pytest
 
-# Before rclpy starts: DDS stays on loopback, and this run has a domain of its own.
+
+def _own_domain():
+    """
+    Give this run a ROS domain of its own, and each parallel worker one of its own beside it.
+
+    The run's base is ROS_DOMAIN_ID as given (scripts/test sets one), else one of this
+    process's; pytest-xdist's worker gwN takes base + N. The controller writes the base down
+    before it starts the workers, so every worker counts from the same one.
+    """
+    base = os.environ.get('MECANUM_DOMAIN_BASE') or os.environ.get('ROS_DOMAIN_ID')
+    base = int(base) if base else os.getpid() % 100 + 1
+    os.environ['MECANUM_DOMAIN_BASE'] = str(base)
+    worker = os.environ.get('PYTEST_XDIST_WORKER', 'gw0')
+    domain = base + int(worker[2:])
+    return str(1 + (domain - 1) % 101)  # 1-101: the domains whose ports Linux leaves free
+
+
+# Before rclpy starts: DDS stays on loopback, and this run (this worker) has a domain of its own.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ.setdefault('ROS_DOMAIN_ID', str(os.getpid() % 100 + 1))
+os.environ['ROS_DOMAIN_ID'] = _own_domain()
 
 _namespaces = itertools.count()
 
+# The lanes ---------------------------------------------------------------------------------
+#
+# A test that starts a process or needs the ROS graph is marked `integration`: by hand
+# (@pytest.mark.integration, or a module's pytestmark), or by asking for one of the fixtures
+# below. `scripts/test --fast` runs the others (-m 'not integration'). Any test not marked
+# that starts a process, or makes an rclpy context or node, fails, in either lane.
+
+INTEGRATION_FIXTURES = frozenset({'rclpy_context', 'test_node', 'launch'})
+_PROCESS_EVENTS = frozenset({'subprocess.Popen', 'os.fork', 'os.forkpty', 'os.posix_spawn',
+                             'os.spawn', 'os.exec', 'os.system', 'pty.spawn'})
+_unit = None  # the test not marked integration that runs now, if one does
+_broken = {}  # its nodeid -> what it did
+
+
+def _refuse(what):
+    if _unit is not None:
+        _broken.setdefault(_unit, what)
+        raise RuntimeError('%s in a test not marked integration: mark it '
+                           '@pytest.mark.integration (scripts/test --fast runs no processes)'
+                           % what)
+
+
+def _audit(event, args):
+    if _unit is not None and event in _PROCESS_EVENTS:
+        _refuse('a process started (%s)' % event)
+
+
+sys.addaudithook(_audit)
+_process_start = multiprocessing.process.BaseProcess.start
+
+
+def _guarded_start(self):
+    _refuse('a multiprocessing process started')
+    return _process_start(self)
+
+
+multiprocessing.process.BaseProcess.start = _guarded_start
+
+
+def _guard_rclpy():
+    """Refuse rclpy.init and new rclpy nodes while a unit test runs (if rclpy is loaded)."""
+    rclpy = sys.modules.get('rclpy')
+    if rclpy is None or getattr(rclpy, '_mecanum_guarded', False):
+        return
+    import rclpy.node
+    init, node_init = rclpy.init, rclpy.node.Node.__init__
+
+    def guarded_init(*args, **kwargs):
+        _refuse('rclpy.init()')
+        return init(*args, **kwargs)
+
+    def guarded_node_init(self, *args, **kwargs):
+        _refuse('an rclpy node')
+        return node_init(self, *args, **kwargs)
+
+    rclpy.init, rclpy.node.Node.__init__ = guarded_init, guarded_node_init
+    rclpy._mecanum_guarded = True
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Mark integration every test that asks for a fixture of processes or of the ROS graph."""
+    for item in items:
+        if INTEGRATION_FIXTURES & set(getattr(item, 'fixturenames', ())):
+            item.add_marker(pytest.mark.integration)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    """Hold a test not marked integration to no processes and no ROS graph."""
+    global _unit
+    if item.get_closest_marker('integration') is None:
+        _guard_rclpy()
+        _unit = item.nodeid
+    try:
+        yield
+    finally:
+        _unit = None
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """Fail a unit test that started a process, even if it caught the error."""
+    outcome = yield
+    report = outcome.get_result()
+    what = _broken.pop(item.nodeid, None)
+    if what is not None and report.passed:
+        report.outcome = 'failed'
+        report.longrepr = ('%s in a test not marked integration: mark it '
+                           '@pytest.mark.integration' % what)
+
+
+# Fixtures ----------------------------------------------------------------------------------
 
 @pytest.fixture(scope='session')
 def rclpy_context():

@@ -121,6 +121,7 @@ rclpy.shutdown()
 """
 
 
+@pytest.mark.integration  # the recorder and the publishers are processes
 def test_the_recorder_under_two_busy_processes_counts_exactly_what_it_lost(tmp_path, namespace):
     """
     Every period's wheel_states and ground_truth of the sim: in the file, or counted lost.

@@ -29,6 +29,9 @@ from sensor_msgs.msg import JointState
 from test_calibration import make_run, R, ROUTINE, TRUE
 import yaml
 
+# mecanum_calibrate runs as a process, offline too
+pytestmark = pytest.mark.integration
+
 CALIBRATE = os.path.join(LIB_DIR, 'mecanum_calibrate')
 JOINTS = params.BY_NAME['wheel_joint_names'].default
 

@@ -206,6 +206,7 @@ def test_odometry_with_encoder_quantization_within_its_resolution(
     assert max(row[3] for row in rows) > 0.01 * yaw_q  # quantization shows
 
 
+@pytest.mark.alone  # the sim's pace against the wall clock
 def test_sim_time_runs_ten_times_faster(launch, test_node, namespace):
     odom, truth, wall, simulated = _run(
         launch, test_node, namespace, sim_params=FAST_SIM, driver_params=FAST)

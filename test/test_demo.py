@@ -16,6 +16,10 @@ import subprocess
 import time
 
 from mecanum_base.tools.harness import LIB_DIR, ros_env, wait_until
+import pytest
+
+# the demo runs as a process
+pytestmark = pytest.mark.integration
 
 DEMO = os.path.join(LIB_DIR, 'mecanum_demo')
 SEGMENTS = ('forward', 'sideways', 'rotation', 'combined')

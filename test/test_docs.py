@@ -261,6 +261,10 @@ def _graph(node, name, ns):
             relative(node.get_service_names_and_types_by_node(name, ns)))
 
 
+# The tests of the running nodes share one run of them: one worker takes them all.
+ON_THE_RUNNING_NODES = pytest.mark.xdist_group('test_docs_running')
+
+
 @pytest.fixture(scope='module')
 def running(rclpy_context):
     """
@@ -337,6 +341,7 @@ def emitted_keys(keys):
     return out, kinds, watched
 
 
+@ON_THE_RUNNING_NODES
 def test_every_diagnostic_key_is_documented_and_every_documented_one_is_emitted(running):
     for word, seen in running.items():
         keys, _, _ = emitted_keys(seen['keys']['node'] | seen['keys']['topics'])
@@ -346,6 +351,7 @@ def test_every_diagnostic_key_is_documented_and_every_documented_one_is_emitted(
                 word, sorted(keys - documented), sorted(documented - keys)))
 
 
+@ON_THE_RUNNING_NODES
 def test_every_bad_input_kind_is_documented_and_every_documented_one_is_counted(running):
     words = set(nodes().values())
     for name, word in nodes().items():
@@ -362,6 +368,7 @@ def test_every_bad_input_kind_is_documented_and_every_documented_one_is_counted(
                 word, sorted(documented - kinds - counted)))
 
 
+@ON_THE_RUNNING_NODES
 def test_every_watched_topic_is_documented_and_every_documented_one_is_watched(running):
     words = set(nodes().values())
     for word, seen in running.items():
@@ -382,6 +389,7 @@ def _tf_installed():
 _ROS_OWN = ('/rosout', '/parameter_events')
 
 
+@ON_THE_RUNNING_NODES
 @pytest.mark.parametrize('direction, column', [('pub', 'publisher'), ('sub', 'subscriber')])
 def test_every_topic_is_documented_with_its_type_and_every_documented_one_exists(
         running, direction, column):
@@ -404,6 +412,7 @@ def test_every_topic_is_documented_with_its_type_and_every_documented_one_exists
             word, column.replace('er', ''), sorted(absent))
 
 
+@ON_THE_RUNNING_NODES
 def test_every_service_is_documented_and_every_documented_one_exists(running):
     words = set(nodes().values())
     rows = section_rows('Services')

@@ -6,6 +6,9 @@ import sys
 
 import pytest
 
+# the script runs as a process
+pytestmark = pytest.mark.integration
+
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..')
 SCRIPT = os.path.join(ROOT, 'scripts', 'draw_wheels.py')
 

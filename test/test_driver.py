@@ -972,6 +972,7 @@ def test_parameters_described_with_ranges(driver, node):
     assert by_name['use_stamped_cmd_vel'].read_only
 
 
+@pytest.mark.alone  # the stream's rate against the wall clock
 def test_command_rate_storm_keeps_the_stream(driver, node):
     """
     Keep the stream under up to 200 sets/s of command_rate (50 <-> 100 Hz, by the service).

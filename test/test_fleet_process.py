@@ -18,6 +18,9 @@ from mecanum_base.physics.fleet_process import FleetProcess, WorkerError
 import numpy as np
 import pytest
 
+# the worker is a process
+pytestmark = pytest.mark.integration
+
 MODELS = [{'dynamics_model': 'paper'},
           {'dynamics_model': 'rigid_body', 'actual_wheel_radius_scale': [1.01, 1, 1, 0.99]},
           {'dynamics_model': 'roller_contact', 'friction_coefficient': 0.3,

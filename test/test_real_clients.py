@@ -24,6 +24,9 @@ from rcl_interfaces.srv import SetParameters
 from rosgraph_msgs.msg import Clock
 import yaml
 
+# the real clients run as processes
+pytestmark = pytest.mark.integration
+
 DISCOVERY = 15.0  # Fast DDS may take ~3 s to discover a new process; the watcher looks at 1 Hz
 
 

@@ -113,10 +113,19 @@ def test_ground_truth_twist_is_the_forward_kinematics_of_wheel_states(
     states = test_node.collect(JointState, namespace + '/wheel_states', depth=1000)
     truth = test_node.collect(Odometry, namespace + '/ground_truth', depth=1000)
     pub = _commands(test_node, namespace)
-    _send(pub, KIN.inverse(0.3, -0.2, 0.6), 1.0)
+
+    def paired():
+        by_stamp = {stamp(m): m for m in list(states.messages)}
+        return [(by_stamp[stamp(t)], t) for t in list(truth.messages) if stamp(t) in by_stamp]
+
+    # Stream the command for a second of the sim's time (a loaded machine's sim lags the wall)
+    deadline, pairs = time.monotonic() + 30.0, []
+    while time.monotonic() < deadline and sim.alive():
+        _send(pub, KIN.inverse(0.3, -0.2, 0.6), 0.1)
+        pairs = paired()
+        if pairs and stamp(pairs[-1][1]) - stamp(pairs[0][1]) >= 1.0:
+            break
     assert sim.alive(), sim.output()
-    by_stamp = {stamp(m): m for m in list(states.messages)}
-    pairs = [(by_stamp[stamp(t)], t) for t in list(truth.messages) if stamp(t) in by_stamp]
     assert len(pairs) > 50
     moving = 0
     for js, gt in pairs:
@@ -478,6 +487,7 @@ def _storm(test_node, node, values, seconds, rate=200.0):
     return len(futures), [f.result().results[0].successful for f in futures if f.done()]
 
 
+@pytest.mark.alone  # the physics' rate against the wall clock
 @pytest.mark.parametrize('values', [[D['esc_kp']], [0.1, 0.12]], ids=['same', 'changing'])
 def test_a_parameter_storm_does_not_stall_the_physics(launch, test_node, namespace, values):
     """

@@ -17,6 +17,7 @@ import time
 
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 import rclpy
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
@@ -180,7 +181,13 @@ class TestNode:
 
     def _spin(self):
         while not self._stop and rclpy.ok():
-            self.executor.spin_once(timeout_sec=0.05)
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except InvalidHandle:
+                # A subscription or client the test destroyed while this thread built its
+                # wait set (rclpy does not guard that): the next spin builds it anew. Not
+                # caught, it ended this thread, and every later call of the test timed out.
+                continue
 
     def close(self):
         """Stop spinning and destroy the node."""
