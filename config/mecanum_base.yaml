@@ -57,12 +57,15 @@
     robots: []  # empty: one base, as the node's own (read at start-up)
     # mecanum_follow (also: the geometry, command_rate, max_wheel_speed, the body limits, use_stamped_cmd_vel, mass, inertia_z, center_of_mass)
     pose_topic: odom  # pose source: nav_msgs/Odometry or geometry_msgs/PoseStamped (the type read from the graph; read at start-up)
-    traction_coefficient: 0.8  # mu the floor gives, as the follower believes: the traction bound of its timing
+    traction_coefficient: 0.8  # mu the floor gives, as the follower believes: the traction bound of its timing (set at run time: the rest of the path re-timed)
     traction_margin: 0.8  # share of the traction polygon the timing uses (speed loop overshoot, rolling resistance)
     goal_tolerance: [0.01, 0.02]  # at the end the last pose is held until within this [position m, yaw rad]
-    pose_timeout: 0.5  # no pose for this long [s]: zero command, the path is dropped
+    pose_timeout: 0.5  # no pose for this long [s]: failed (pose_timeout), the base stopped
     position_gain: 4.0  # feedback on the position error [1/s] (v = v_ref + gain * error)
     yaw_gain: 4.0  # feedback on the yaw error [1/s]
-    reference_smoothing: 0.4  # the reference is the schedule averaged over this window [s], centred: its steps of acceleration become ramps the speed loops follow; 0 is off
+    reference_smoothing: 0.4  # the reference is the path's pose at the timing averaged over this window [s] twice, centred: its steps of acceleration become S-ramps the speed loops follow (a corner stopped at is rested at for twice this); 0 is off
     command_latency: 0.01  # how long a command takes to move the wheels [s]: the pose is predicted with its twist to then, and compared with the reference of then
-    path_resolution: 0.01  # longest interval of the timing [m of (x, y, (a + b) yaw)]; a turn at a pose is taken within it
+    path_resolution: 0.01  # longest interval of the timing [m of (x, y, (a + b) yaw)]; poses closer than it are a curve, a vertex next to a longer segment a corner
+    max_cross_track_error: 0.1  # the pose source further from the path than this [m]: failed, the base stopped (WARN beyond half of it)
+    progress_timeout: 5.0  # no progress along the path (or, holding, not at the goal) for this long [s]: failed, the base stopped
+    corner_tolerance: 0.0  # how far from its vertex a corner may be blended [m]; 0: through the vertex, at rest there

@@ -1,10 +1,12 @@
 """
-The follower's pure core (follow.py): the schedule's bounds, its convergence, the tracking law.
+The follower's pure core: the path (path.py), the schedule (timing.py), the tracking law.
 
 The closed forms: a straight line under traction alone is a triangle of speed at the
 traction polytope's forward bound; a diagonal's top speed is the wheels' r w_max / sqrt2,
-a spin's r w_max / k; a right angle is taken at a speed that goes to zero with the
-resolution.
+a spin's r w_max / k; a polygon is driven rest to rest from corner to corner
+(corner_tolerance 0), faster when its corners are blended, never further from its
+vertices than that. The cases of the world that is not the plan are in
+test_follow_cases.py.
 """
 
 import math
@@ -12,8 +14,10 @@ import math
 from hypothesis import given, settings, strategies as st
 from mecanum_base.core.kinematics import MecanumKinematics
 from mecanum_base.core.odometry import Odometry
-from mecanum_base.follow.follower import (ACCELERATION, Bounds, clean, Follower, PathError, plan,
-                                          Pose, retime, TRACTION, WHEEL_SPEED)
+from mecanum_base.follow.follower import Follower, Pose, Settings
+from mecanum_base.follow.path import clean, Grid, PathError
+from mecanum_base.follow.timing import (ACCELERATION, Bounds, plan, retime, rows, TRACTION,
+                                        WHEEL_SPEED)
 from mecanum_base.follow.traction import GRAVITY, Traction
 import numpy as np
 import pytest
@@ -72,17 +76,45 @@ def test_top_speeds_are_the_wheels_on_a_diagonal_and_in_a_spin():
     assert limited.top_speed == pytest.approx(0.5, rel=1e-9)
 
 
-def test_a_right_angle_is_taken_at_a_speed_that_goes_to_zero_with_the_resolution():
-    corner = [[0, 0, 0], [1, 0, 0], [1, 1, 0]]
-    speeds = []
-    for res in (0.04, 0.01, 0.0025):
-        s = plan(corner, _bounds(), res)
-        i = int(np.argmin(np.abs(s.s - 1.0)))
-        speeds.append(s.v0[i])
-    # the turn within one resolution: centripetal a = v^2 (pi/2) / res, so v ~ sqrt(res)
-    assert speeds[0] > speeds[1] > speeds[2]
-    assert speeds[1] / speeds[0] == pytest.approx(0.5, rel=0.2)
-    assert speeds[2] / speeds[1] == pytest.approx(0.5, rel=0.2)
+def polygon(n, side):
+    """Make a closed regular polygon of n sides from the origin, heading 0: (n + 1, 3)."""
+    ang = np.arange(n + 1) * 2.0 * math.pi / n
+    r = 0.5 * side / math.sin(math.pi / n)
+    return np.column_stack([r * np.cos(ang) - r, r * np.sin(ang), np.zeros(n + 1)])
+
+
+@pytest.mark.parametrize('n', [3, 4, 6])
+def test_a_polygon_is_driven_rest_to_rest_from_corner_to_corner(n):
+    # corner_tolerance 0: through each vertex at rest, so the planned time is the sum of
+    # the sides driven alone (issue 21: the hexagon was planned faster than that, 7.87 s
+    # against 8.01 s, driven through its corners at 0.1 m/s, and slid)
+    pts = polygon(n, 0.75)
+    s = plan(pts, _bounds(), 0.01)
+    sides = sum(plan(pts[i:i + 2], _bounds(), 0.01).duration for i in range(n))
+    assert s.duration == pytest.approx(sides, rel=1e-9)
+    vertex = [int(np.argmin(np.abs(s.s - 0.75 * i))) for i in range(1, n)]
+    assert np.all(s.v0[vertex] == 0.0)
+
+
+@pytest.mark.parametrize('tolerance', [0.01, 0.05])
+def test_blended_corners_are_faster_and_stay_within_the_tolerance(tolerance):
+    pts = polygon(6, 0.75)
+    stop = plan(pts, _bounds(), 0.01)
+    s = plan(pts, _bounds(), 0.01, corner_tolerance=tolerance)
+    assert s.duration < stop.duration
+    from mecanum_base.tools.follow_demo import cross_track
+    off = cross_track(s.q[:, :2], pts[:, :2])
+    assert np.max(off) <= tolerance * (1 + 1e-9)
+    # it still keeps every bound
+    _check(s, _bounds())
+
+
+def test_samples_of_a_curve_are_no_corners_a_polyline_s_vertices_are():
+    fine = lemniscate(800)  # 7.6 mm apart: finer than the resolution, a curve
+    assert not Grid(fine, K, 0.01).stop.any()
+    assert Grid(polygon(4, 1.0), K, 0.01).stop.sum() == 3
+    # collinear poses are no corner
+    assert not Grid([[0, 0, 0], [0.5, 0, 0], [1.0, 0, 0]], K, 0.01).stop.any()
 
 
 def test_the_schedule_converges_with_the_resolution():
@@ -91,11 +123,10 @@ def test_the_schedule_converges_with_the_resolution():
     times = [plan(lemniscate(2 * int(6.1 / res)), _bounds(), res).duration
              for res in (0.04, 0.02, 0.01, 0.005, 0.0025)]
     assert np.max(np.abs(np.array(times) / times[-1] - 1.0)) < 1e-3
-    # the corner path converges too (to the stop at each corner, as sqrt(res))
+    # the corner path converges too (rest to rest along each side)
     square = [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 0]]
     sq = [plan(square, _bounds(), res).duration for res in (0.02, 0.01, 0.005, 0.0025)]
-    d = np.abs(np.diff(sq))
-    assert np.all(d[1:] < d[:-1]) and d[-1] / sq[-1] < 5e-3
+    assert np.max(np.abs(np.array(sq) / sq[-1] - 1.0)) < 1e-3
 
 
 # Every bound holds ---------------------------------------------------------------------------
@@ -123,20 +154,18 @@ def _check(schedule, bounds, tol=1e-6):
        st.floats(0.1, 1.0), st.one_of(st.just(0.0), st.floats(0.01, 1.0)),
        st.one_of(st.just(0.0), st.floats(0.01, 3.0)))  # 0 is off
 def test_schedules_keep_every_bound(points, mu, vmax, amax):
-    pts, _, _ = clean(points)
-    if len(pts) < 2:
+    pts = clean(points)
+    if len(pts.points) < 2:
         return
     bounds = Bounds(KIN, W, (vmax, vmax, 0.0), (amax, amax, 0.0), _traction(mu))
-    s = plan(pts, bounds, 0.02)
+    s = plan(pts.points, bounds, 0.02)
     _check(s, bounds)
     # the accelerations: each interval's (u, x) inside the rows at its start
-    from mecanum_base.follow.follower import _Grid, _rows
-    grid = _Grid(pts, K, 0.02)
-    x_vel, _, Am, Bm, Cm, _ = _rows(grid, bounds)
+    rw = rows(s.timing.grid, bounds)
     x = s.v0 ** 2
-    assert np.all(x <= x_vel[:-1] * (1 + 1e-9) + 1e-12)
-    used = Am[:-1] * s.acc[:, None] + Bm[:-1] * x[:, None]
-    assert np.all(used <= Cm[:-1] * (1 + 1e-6) + 1e-9)
+    assert np.all(x <= rw.x_vel[:-1] * (1 + 1e-9) + 1e-12)
+    used = rw.A[:-1] * s.acc[:, None] + rw.B[:-1] * x[:, None]
+    assert np.all(used <= rw.C[:-1] * (1 + 1e-6) + 1e-9)
 
 
 def test_the_lemniscate_keeps_traction_between_the_nodes():
@@ -180,13 +209,28 @@ def test_clean_refuses_nan_drops_repeats_and_reads_stamps():
     with pytest.raises(PathError) as e:
         clean([[0, 0, 0], [math.nan, 0, 0]])
     assert e.value.kind == 'not_finite'
-    pts, stamps, notes = clean([[0, 0, 0], [0, 0, 0], [1, 0, 0]], [1, 2, 3])
-    assert len(pts) == 2 and [k for k, _ in notes] == ['repeated_poses']
-    assert list(stamps) == [1, 3]
-    _, stamps, notes = clean([[0, 0, 0], [1, 0, 0], [2, 0, 0]], [5, 3, 9])
-    assert stamps is None and [k for k, _ in notes] == ['stamps_not_increasing']
-    _, stamps, notes = clean([[0, 0, 0], [1, 0, 0]], [0, 0])
-    assert stamps is None and notes == []
+    c = clean([[0, 0, 0], [0, 0, 0], [1, 0, 0]], [1, 2, 3])
+    assert len(c.points) == 2 and [n.kind for n in c.notes] == ['repeated_poses']
+    assert list(c.stamps) == [1, 3]
+    c = clean([[0, 0, 0], [1, 0, 0], [2, 0, 0]], [5, 3, 9])
+    assert c.stamps is None and [n.kind for n in c.notes] == ['stamps_not_increasing']
+    c = clean([[0, 0, 0], [1, 0, 0]], [0, 0])
+    assert c.stamps is None and c.notes == []
+
+
+def test_a_yaw_jump_beyond_pi_is_taken_the_shorter_way_and_counted():
+    # yaw 0 then 4 rad: the shorter turn is -2.28 rad; counted as a yaw_jump
+    c = clean([[0, 0, 0.0], [1, 0, 4.0], [2, 0, 4.1]])
+    assert [n.kind for n in c.notes] == ['yaw_jump']
+    assert c.points[1, 2] == pytest.approx(4.0 - 2 * math.pi)
+    assert c.points[2, 2] == pytest.approx(4.1 - 2 * math.pi)
+    # a quaternion's yaw wrapping at pi (3.1 then -3.1) is a turn of 0.08 rad, no jump
+    c = clean([[0, 0, 3.1], [1, 0, -3.1]])
+    assert c.notes == [] and c.points[1, 2] == pytest.approx(2 * math.pi - 3.1)
+    # a path whose yaw turns 2 pi as quaternions give it is one turn, not none
+    t = np.linspace(0.0, 2.0 * math.pi, 101)
+    c = clean(np.column_stack([t, 0 * t, np.angle(np.exp(1j * t))]))
+    assert c.notes == [] and c.points[-1, 2] - c.points[0, 2] == pytest.approx(2 * math.pi)
 
 
 # The tracking law --------------------------------------------------------------------------
@@ -204,6 +248,12 @@ class Base:
         self.twist = twist
 
 
+def _follower(traction=None, **kw):
+    settings = Settings(**{**{'position_gain': 4.0, 'yaw_gain': 4.0,
+                              'goal_tolerance': (0.005, 0.01), 'pose_timeout': 0.5}, **kw})
+    return Follower(settings, Bounds(KIN, W, traction=traction))
+
+
 def _run(schedule, follower, base, seconds, dt=0.02, start_ns=1_000_000_000):
     follower.start(schedule, start_ns)
     now, out = start_ns, []
@@ -219,77 +269,82 @@ def _run(schedule, follower, base, seconds, dt=0.02, start_ns=1_000_000_000):
 
 def test_the_follower_tracks_holds_and_finishes():
     s = plan(lemniscate(800), _bounds(), 0.01)
-    f = Follower(4.0, 4.0, (0.005, 0.01), 0.5)
+    f = _follower()
     base = Base()
     out = _run(s, f, base, s.duration + 3.0)
     states = [c.state for c in out]
     assert states[0] == 'following' and states[-1] == 'done'
+    assert out[-1].reason == 'goal_reached'
     assert max(abs(c.cross_track) for c in out) < 0.01  # one command's lag, fed back
     assert out[-1].twist == (0.0, 0.0, 0.0)
-    assert math.hypot(base.pose.x, base.pose.y) <= 0.005 + 1e-3
+    assert math.hypot(base.pose.x, base.pose.y) <= 0.005
 
 
 def test_the_follower_starts_from_where_the_base_is_and_turns_to_the_goal_heading():
     start = (0.3, -0.2, 1.0)
     s = plan([start, [0.0, 0.0, -0.5]], _bounds(), 0.01)  # a go-to from the base's pose
-    f = Follower(4.0, 4.0, (0.002, 0.005), 0.5)
+    f = _follower(goal_tolerance=(0.002, 0.005))
     base = Base(*start)
     out = _run(s, f, base, s.duration + 3.0)
     assert out[-1].state == 'done'
-    assert abs(base.pose.yaw + 0.5) <= 0.006 and math.hypot(base.pose.x, base.pose.y) < 0.003
+    assert abs(base.pose.yaw + 0.5) <= 0.005 and math.hypot(base.pose.x, base.pose.y) <= 0.002
 
 
-def test_a_silent_pose_source_stops_with_its_reason():
+def test_a_silent_pose_source_fails_with_its_reason():
     s = plan([[0, 0, 0], [1.0, 0, 0]], _bounds(), 0.01)
-    f = Follower(4.0, 4.0, (0.005, 0.01), 0.5)
+    f = _follower()
     f.start(s, 0)
     assert f.update(Pose(0.0, 0.0, 0.0, 0), 100_000_000).state == 'following'
     cmd = f.update(Pose(0.0, 0.0, 0.0, 0), 600_000_001)
-    assert cmd.state == 'stopped' and cmd.reason == 'pose_timeout' and cmd.twist == (0, 0, 0)
+    assert cmd.state == 'failed' and cmd.reason == 'pose_timeout' and cmd.twist == (0, 0, 0)
+    assert cmd.level == 2
     assert f.update(None, 700_000_000).twist == (0.0, 0.0, 0.0)
-    assert Follower(4.0, 4.0, (0.005, 0.01), 0.5).update(None, 0).state == 'idle'
+    assert _follower().update(None, 0).state == 'idle'
 
 
-def test_the_smoothed_reference_starts_and_ends_at_rest_and_keeps_traction():
-    s = plan(lemniscate(800), _bounds(), 0.01)
+def test_the_smoothed_reference_starts_and_ends_at_rest_on_the_path_within_traction():
+    from mecanum_base.follow.tracking import reference
     w = 0.4
-    f = Follower(4.0, 4.0, (0.005, 0.01), 0.5, smoothing=w)
-    f.start(s, 0)
-    start, end = f.reference(-0.5 * w), f.reference(s.duration + 0.5 * w)
+    s = plan(lemniscate(800), _bounds(), 0.01, smoothing=w)
+    start, end = reference(s, -w, w), reference(s, s.duration + w, w)
     assert (start.vx, start.vy, start.wz) == (0.0, 0.0, 0.0)
     assert (end.vx, end.vy, end.wz) == (0.0, 0.0, 0.0)
     assert (end.x, end.y) == pytest.approx(tuple(s.q[-1, :2]), abs=1e-12)
-    # a mean of accelerations inside the (convex) polytope is inside it: the finite
-    # differences of the smoothed twist stay within the margin's polytope, up to the
-    # midpoint rule's error
+    # the timing smoothed, the schedule slowed where its mean would not keep the bounds
+    # (at the tips, minima of the speed): the finite differences of the smoothed twist stay
+    # within the margin's polytope, up to the 3 % slack plan allows and the differences' error
     margined = _traction()
-    ts = np.linspace(-0.5 * w, s.duration + 0.5 * w, 3000)
-    refs = [f.reference(t) for t in ts]
+    ts = np.linspace(-w, s.duration + w, 3000)
+    refs = [reference(s, t, w) for t in ts]
     dt = ts[1] - ts[0]
     worst = max(1.0 / margined.scale(((b.vx - a.vx) / dt, (b.vy - a.vy) / dt, 0.0))
                 for a, b in zip(refs[:-1], refs[1:]) if (b.vx, b.vy) != (a.vx, a.vy))
     assert worst < 1.05
-    # it stays near the path: a mean of the points of an arc lies inside its chord, at most
-    # the sagitta L^2 / (8 R) off, L <= top speed x w, R >= 1 m (the tips)
+    # unsmoothed the same reference would ask 15 % more than the bounds at the tips
+    raw = plan(lemniscate(800), _bounds(), 0.01)
+    rough = [reference(raw, t, w) for t in np.linspace(-w, raw.duration + w, 3000)]
+    assert max(1.0 / margined.scale(((b.vx - a.vx) / dt, (b.vy - a.vy) / dt, 0.0))
+               for a, b in zip(rough[:-1], rough[1:]) if (b.vx, b.vy) != (a.vx, a.vy)) > 1.1
+    assert raw.duration < s.duration < 1.05 * raw.duration
+    # it stays on the path: only the timing is smoothed (the polyline of 7.6 mm chords is
+    # within their sagitta, 7 um at R >= 1 m, of the curve)
     from mecanum_base.tools.follow_demo import cross_track
     dense = lemniscate(8000)[:, :2]
     off = cross_track([(r.x, r.y) for r in refs], dense)
-    assert np.max(off) <= (s.top_speed * w) ** 2 / (8 * 1.0)
+    assert np.max(off) <= 1e-4
 
 
 def test_the_pose_is_predicted_over_its_age_and_the_latency():
-    s = plan([[0, 0, 0], [1.0, 0, 0]], _bounds(), 0.01)
-    f = Follower(1.0, 1.0, (0.005, 0.01), 0.5, latency=0.05)
-    f.start(s, 0)
-    # measured 0.05 s ago moving at 1 m/s along x: predicted 0.1 m on, at the reference
-    # of 0.05 s from now
+    from mecanum_base.follow.tracking import predicted
+    # measured 0.05 s ago moving at 1 m/s along x, latency 0.05 s: 0.1 m on
     now = 500_000_000
-    cmd = f.update(Pose(0.0, 0.0, 0.0, now, 1.0, 0.0, 0.0, now - 50_000_000), now)
-    ref = s.at(0.55)
-    assert cmd.twist[0] == pytest.approx(ref.vx + (ref.x - 0.1), rel=1e-9)
+    p = predicted(Pose(0.0, 0.0, 0.0, now, 1.0, 0.0, 0.0, now - 50_000_000), now, 0.05)
+    assert p.x == pytest.approx(0.1, rel=1e-12)
     # a stamp from another clock (older than 0.1 s) is not trusted: only the latency
-    cmd = f.update(Pose(0.0, 0.0, 0.0, now, 1.0, 0.0, 0.0, now - 10_000_000_000), now)
-    assert cmd.twist[0] == pytest.approx(ref.vx + (ref.x - 0.05), rel=1e-9)
+    p = predicted(Pose(0.0, 0.0, 0.0, now, 1.0, 0.0, 0.0, now - 10_000_000_000), now, 0.05)
+    assert p.x == pytest.approx(0.05, rel=1e-12)
+    # no twist: as it is
+    assert predicted(Pose(0.3, 0.0, 0.0, now), now, 0.05).x == 0.3
 
 
 def test_the_command_changes_no_faster_than_the_floor_allows():
@@ -297,7 +352,7 @@ def test_the_command_changes_no_faster_than_the_floor_allows():
     # most at the unmargined traction bound
     traction = _traction()
     s = plan([[0, 0, 0], [1.0, 0, 0]], _bounds(), 0.01)
-    f = Follower(4.0, 4.0, (0.005, 0.01), 0.5, traction=traction)
+    f = _follower(traction, max_cross_track_error=1.0)
     f.start(s, 0)
     dt_ns = 10_000_000
     last, used = (0.0, 0.0, 0.0), []

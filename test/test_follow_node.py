@@ -55,8 +55,9 @@ def _start(launch, test_node, ns):
     diag = test_node.collect(DiagnosticArray, '/diagnostics', depth=1000)
     truth = test_node.collect(Odometry, ns + '/ground_truth', depth=10000)
     name = ns + '/mecanum_follow'
-    ready = diagnostics(diag, name, lambda v: v.get('pose_type') == 'nav_msgs/msg/Odometry',
-                        timeout=30.0)
+    # ready: the pose source found, and a pose from it taken (a path before it is refused)
+    ready = diagnostics(diag, name, lambda v: v.get('pose_type') == 'nav_msgs/msg/Odometry'
+                        and 0.0 <= v.get('pose_age', -1.0) < 1.0, timeout=30.0)
     assert ready is not None, [p.output() for p in procs]
     pub = test_node.publisher(Path, ns + '/path')
     assert test_node.wait_for_subscribers(pub)

@@ -351,12 +351,13 @@ SCHEMA = (
           'names of the bases of a fleet, each under its own namespace (robot1/wheel_states); '
           "empty: one base, as the node's own (read at start-up)", frozenset((SIM,)),
           robot_names),
-    # Follower (mecanum_follow: follow.py, traction.py).
+    # Follower (mecanum_follow: the follow package).
     Param('pose_topic', 'odom',
           'pose source: nav_msgs/Odometry or geometry_msgs/PoseStamped (the type read from '
           'the graph; read at start-up)', frozenset((FOLLOW,)), non_empty),
     Param('traction_coefficient', 0.8,
-          'mu the floor gives, as the follower believes: the traction bound of its timing',
+          'mu the floor gives, as the follower believes: the traction bound of its timing '
+          '(set at run time: the rest of the path re-timed)',
           frozenset((FOLLOW,)), bounds=(0.01, 10.0)),
     Param('traction_margin', 0.8,
           'share of the traction polygon the timing uses (speed loop overshoot, rolling '
@@ -365,7 +366,7 @@ SCHEMA = (
           'at the end the last pose is held until within this [position m, yaw rad]',
           frozenset((FOLLOW,)), goal_tolerance_pair),
     Param('pose_timeout', 0.5,
-          'no pose for this long [s]: zero command, the path is dropped',
+          'no pose for this long [s]: failed (pose_timeout), the base stopped',
           frozenset((FOLLOW,)), bounds=(0.001, 3600.0)),
     Param('position_gain', 4.0,
           'feedback on the position error [1/s] (v = v_ref + gain * error)',
@@ -373,16 +374,27 @@ SCHEMA = (
     Param('yaw_gain', 4.0, 'feedback on the yaw error [1/s]', frozenset((FOLLOW,)),
           bounds=(0.0, 100.0)),
     Param('reference_smoothing', 0.4,
-          'the reference is the schedule averaged over this window [s], centred: its steps '
-          'of acceleration become ramps the speed loops follow; 0 is off',
+          "the reference is the path's pose at the timing averaged over this window [s] "
+          'twice, centred: its steps of acceleration become S-ramps the speed loops follow '
+          '(a corner stopped at is rested at for twice this); 0 is off',
           frozenset((FOLLOW,)), bounds=(0.0, 10.0)),
     Param('command_latency', 0.01,
           'how long a command takes to move the wheels [s]: the pose is predicted with its '
           'twist to then, and compared with the reference of then', frozenset((FOLLOW,)),
           bounds=(0.0, 1.0)),
     Param('path_resolution', 0.01,
-          'longest interval of the timing [m of (x, y, (a + b) yaw)]; a turn at a pose is '
-          'taken within it', frozenset((FOLLOW,)), bounds=(0.0005, 1.0)),
+          'longest interval of the timing [m of (x, y, (a + b) yaw)]; poses closer than it '
+          'are a curve, a vertex next to a longer segment a corner', frozenset((FOLLOW,)),
+          bounds=(0.0005, 1.0)),
+    Param('max_cross_track_error', 0.1,
+          'the pose source further from the path than this [m]: failed, the base stopped '
+          '(WARN beyond half of it)', frozenset((FOLLOW,)), bounds=(0.001, 100.0)),
+    Param('progress_timeout', 5.0,
+          'no progress along the path (or, holding, not at the goal) for this long [s]: '
+          'failed, the base stopped', frozenset((FOLLOW,)), bounds=(0.01, 3600.0)),
+    Param('corner_tolerance', 0.0,
+          'how far from its vertex a corner may be blended [m]; 0: through the vertex, at '
+          'rest there', frozenset((FOLLOW,)), bounds=(0.0, 10.0)),
 )
 
 BY_NAME = {p.name: p for p in SCHEMA}

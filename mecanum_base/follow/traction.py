@@ -72,6 +72,7 @@ class Traction:
                 and h >= 0 and all(map(math.isfinite, (a, b, m, iz, cx, cy, h, mu)))):
             raise ValueError('need a, b, mass, inertia_z, mu > 0, 0 < margin <= 1, h >= 0')
         self.mu, self.margin, self.mass, self.inertia_z = mu, margin, m, iz
+        self.geometry = (a, b)
         self.center_of_mass = (cx, cy, h)
         self.points = np.array([[b, -a], [b, a], [-b, a], [-b, -a]])
         d = self.points - (cx, cy)
@@ -90,6 +91,11 @@ class Traction:
         # G q <= e  (step 5): +-lambda_i - mu N_i <= 0, the polytope then scaled by margin
         self.G = np.vstack([self.F_q - mu * self.n_q, -self.F_q - mu * self.n_q])
         self.e = margin * mu * np.concatenate([self.n0, self.n0])
+
+    def with_mu(self, mu):
+        """Return the same body on a floor of another mu (the margin kept)."""
+        a, b = self.geometry
+        return Traction(a, b, self.mass, self.inertia_z, self.center_of_mass, mu, self.margin)
 
     def rows(self):
         """Return the rows G, e: no slip iff G @ (a_x, a_y, alpha) <= e, eight (step 5)."""

@@ -1,8 +1,10 @@
 """
 mecanum_follow: a nav_msgs/Path in, cmd_vel out, timed as fast as the base and the floor allow.
 
-Thin glue around follow.py (the schedule and the tracking law) and traction.py. Frames: the
-path's poses and the pose source in one fixed frame; cmd_vel in base_link (REP 103/105).
+Thin glue around the follow package (follower.Follower: the path, its timing, the tracking
+law and the result). Frames: the path's poses and the pose source in one fixed frame;
+cmd_vel in base_link (REP 103/105). A traction_coefficient set at run time re-times the
+rest of the path being followed (Follower.set_traction).
 """
 
 import math
@@ -12,8 +14,10 @@ from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from mecanum_base.core.kinematics import MecanumKinematics
 from mecanum_base.core.params import FOLLOW
 from mecanum_base.core.stamps import set_stamp, stamp_ns
-from mecanum_base.follow import follower as follow
-from mecanum_base.follow.follower import Bounds, Follower, PathError, Pose
+from mecanum_base.follow import state as st
+from mecanum_base.follow.follower import Follower, Pose, Settings
+from mecanum_base.follow.path import clean, PathError
+from mecanum_base.follow.timing import BOUNDS, Bounds
 from mecanum_base.follow.traction import Traction
 from mecanum_base.io.messages import ODOMETRY, POSE_STAMPED, reference_pose
 from mecanum_base.ros.parameters import declare_schema
@@ -28,7 +32,9 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 _AXES = ('linear.x', 'linear.y', 'angular.z')
 # Every kind of bad input, all counted in /diagnostics from the start (0 until one comes).
 KINDS = ('not_finite', 'frame_mismatch', 'no_pose', 'repeated_poses', 'stamps_not_increasing',
-         'single_pose', 'degenerate_path', 'pose_type', 'nan_pose', 'nan_output')
+         'yaw_jump', 'single_pose', 'degenerate_path', 'pose_type', 'nan_pose', 'nan_output')
+_LEVELS = {st.OK: DiagnosticStatus.OK, st.WARN: DiagnosticStatus.WARN,
+           st.ERROR: DiagnosticStatus.ERROR}
 _ZEROS_AFTER_STOP = 3   # zero commands sent when the follower stops moving the base
 _TRAJECTORY_POINTS = 2000  # at most this many poses on `trajectory`
 
@@ -45,11 +51,12 @@ class MecanumFollow(Node):
         self.bad = BadInput(self.get_logger())
         self.follower = None
         self.timer = None
-        self.pose = None           # follow.Pose of the latest pose, stamped on arrival
+        self.pose = None           # follower.Pose of the latest pose, stamped on arrival
         self.pose_frame = None
         self.pose_type = None
         self.zeros_left = 0
-        self.last = None           # the last follow.Command
+        self.last = None           # the last follower.Command
+        self.level_seen = st.OK    # the worst level since the last status
         self.cross_max = 0.0
         self.p = declare_schema(self, FOLLOW, self._configure)
         self._configure()
@@ -79,15 +86,24 @@ class MecanumFollow(Node):
         traction = Traction(p['half_track_width'], p['half_wheelbase'], p['mass'],
                             p['inertia_z'], p['center_of_mass'], p['traction_coefficient'],
                             p['traction_margin'])
-        self.bounds = Bounds(kinematics, p['max_wheel_speed'],
-                             tuple(p[a + '.max_velocity'] for a in _AXES),
-                             tuple(p[a + '.max_acceleration'] for a in _AXES), traction)
-        gains = (p['position_gain'], p['yaw_gain'], list(p['goal_tolerance']), p['pose_timeout'],
-                 p['reference_smoothing'], p['command_latency'], traction)
+        bounds = Bounds(kinematics, p['max_wheel_speed'],
+                        tuple(p[a + '.max_velocity'] for a in _AXES),
+                        tuple(p[a + '.max_acceleration'] for a in _AXES), traction)
+        settings = Settings(
+            position_gain=p['position_gain'], yaw_gain=p['yaw_gain'],
+            goal_tolerance=tuple(p['goal_tolerance']), pose_timeout=p['pose_timeout'],
+            smoothing=p['reference_smoothing'], latency=p['command_latency'],
+            max_cross_track_error=p['max_cross_track_error'],
+            progress_timeout=p['progress_timeout'], corner_tolerance=p['corner_tolerance'],
+            resolution=p['path_resolution'])
         if self.follower is None:
-            self.follower = Follower(*gains)
+            self.follower = Follower(settings, bounds)
         else:  # the path being followed carries on; new paths are timed with the new bounds
-            self.follower.configure(*gains)
+            self.follower.configure(settings, bounds)
+            if self.follower.set_traction(traction.mu, self.pose,
+                                          self.get_clock().now().nanoseconds):
+                self.get_logger().info('traction_coefficient %g: the rest of the path '
+                                       're-timed' % traction.mu)
         period = 1.0 / p['command_rate']
         if self.timer is None or abs(self.timer.timer_period_ns - period * 1e9) > 1:
             if self.timer is not None:
@@ -135,7 +151,7 @@ class MecanumFollow(Node):
         if not msg.poses:
             if self.follower.schedule is not None:
                 self.get_logger().info('empty path: stopping')
-            self._stop('empty path')
+            self._stop(st.EMPTY_PATH)
             return
         frames = {_frame(msg.header.frame_id)} | {_frame(p.header.frame_id) for p in msg.poses}
         frames.discard('')
@@ -149,39 +165,31 @@ class MecanumFollow(Node):
         points = [reference_pose(POSE_STAMPED, p) for p in msg.poses]
         stamps = [stamp_ns(p.header.stamp) for p in msg.poses]
         try:
-            points, stamps, notes = follow.clean(points, stamps)
+            path = clean(points, stamps)
         except PathError as e:
             return self._refuse(e.kind, str(e))
-        for kind, text in notes:
-            self.bad(kind, text)
-        here = (self.pose.x, self.pose.y, self.pose.yaw)
-        if len(points) == 1:
+        for note in path.notes:  # the path is followed all the same
+            self.bad(note.kind, note.message, ignored=False)
+        if len(path.points) == 1:
             self.bad('single_pose', 'path of one pose: going there', ignored=False)
-        res = self.p['path_resolution']
         try:
-            if stamps is None:
-                schedule = follow.plan(np.vstack([here, points]), self.bounds, res)
-            else:
-                schedule = follow.retime(points, stamps, self.bounds, res)
-                tol = self.p['goal_tolerance']
-                yaw_off = abs(math.remainder(points[0][2] - here[2], 2 * math.pi))
-                if math.hypot(points[0][0] - here[0], points[0][1] - here[1]) > tol[0] or \
-                        yaw_off > tol[1]:  # get to its start first, then its timing
-                    schedule = follow.plan([here, points[0]], self.bounds, res).then(schedule)
-                if schedule.slowed > 1.0:
-                    self.get_logger().warning(
-                        'timed path faster than the base and the floor allow: slowed %.2fx'
-                        % schedule.slowed)
+            schedule = self.follower.follow(path, self.pose, now_ns)
+        except PathError as e:
+            return self._refuse(e.kind, str(e))
         except (ValueError, ArithmeticError) as e:  # a degenerate path (all at one spot)
             return self._refuse('degenerate_path', 'path cannot be timed (%s)' % e)
-        self.follower.start(schedule, now_ns)
+        if schedule.slowed > 1.0:
+            self.get_logger().warning('timed path faster than the base and the floor allow: '
+                                      'slowed %.2fx' % schedule.slowed)
         self.cross_max = 0.0
         self.zeros_left = 0
         shares = ', '.join('%s %.0f %%' % (k, 100 * v) for k, v in schedule.shares().items())
         self.get_logger().info(
             'path: %d poses, length %.3f m, planned %.2f s, top speed %.3f m/s, bound by %s '
-            '(%s)' % (len(msg.poses), schedule.length, schedule.duration, schedule.top_speed,
-                      schedule.main_bound() or 'nothing', shares or 'no motion'))
+            '(%s), %s' % (len(msg.poses), schedule.length, schedule.duration,
+                          schedule.top_speed, schedule.main_bound() or 'nothing',
+                          shares or 'no motion', 'from rest' if schedule.start_speed == 0.0
+                          else 'going on at %.3f m/s' % schedule.start_speed))
         self._publish_trajectory(schedule, now_ns)
 
     def _stop(self, reason):
@@ -209,6 +217,7 @@ class MecanumFollow(Node):
         now = self.get_clock().now()
         was = self.follower.state
         cmd = self.last = self.follower.update(self.pose, now.nanoseconds)
+        self.level_seen = max(self.level_seen, cmd.level)  # the worst since the last status
         if cmd.reference is not None:
             self.cross_max = max(self.cross_max, abs(cmd.cross_track))
             ref = PoseStamped()
@@ -216,14 +225,22 @@ class MecanumFollow(Node):
             ref.header.stamp = now.to_msg()
             _fill(ref, cmd.reference.x, cmd.reference.y, cmd.reference.yaw)
             self.reference_pub.publish(ref)
-        moving = cmd.state in (Follower.FOLLOWING, Follower.HOLDING)
-        if not moving and was in (Follower.FOLLOWING, Follower.HOLDING):
+        moving = cmd.state in st.MOVING
+        if not moving and was in st.MOVING:
             self.zeros_left = _ZEROS_AFTER_STOP
-            if cmd.state == Follower.STOPPED:
+            if cmd.state == st.FAILED:
+                self.get_logger().error(
+                    'failed (%s): the base stopped; cross-track error %.3f m (max %.3f), '
+                    'progress %.0f %%' % (cmd.reason, cmd.cross_track, self.cross_max,
+                                          100 * cmd.progress))
+            elif cmd.state == st.STOPPED:
                 self.get_logger().warning('stopped: %s' % cmd.reason)
             else:
-                self.get_logger().info('path done: within goal_tolerance after %.2f s'
-                                       % self.follower.elapsed(now.nanoseconds))
+                self.get_logger().info(
+                    'path done: within goal_tolerance after %.2f s (largest cross-track '
+                    'error %.3f m, %d recoveries)' % (self.follower.elapsed(now.nanoseconds),
+                                                      self.cross_max,
+                                                      self.follower.recoveries))
         if moving:
             self._send(cmd.twist, now)
         elif self.zeros_left > 0:
@@ -266,31 +283,42 @@ class MecanumFollow(Node):
             'pose_age': (now.nanoseconds - self.pose.stamp_ns) * 1e-9 if self.pose else -1.0,
             'pose_type': self.pose_type or '',
             'bad_input_count': self.bad.total,
+            'recoveries': f.recoveries,
+            'recovering': f.recovering(now.nanoseconds),
+            'traction_used': f.mu_used if f.mu_used is not None else 0.0,
         }
         if sched is not None:
             t = f.elapsed(now.nanoseconds)
             values['bound'] = sched.bound[sched.interval(t)] if t < sched.duration and \
                 len(sched.bound) else ''
         shares = sched.shares() if sched is not None else {}
-        values.update(('bound.' + k, shares.get(k, 0.0)) for k in follow.BOUNDS)
+        values.update(('bound.' + k, shares.get(k, 0.0)) for k in BOUNDS)
         values.update(('bad_input.' + k, self.bad.counts.get(k, 0)) for k in KINDS)
-        stopped = state == Follower.STOPPED and f.reason == 'pose_timeout'
-        level = DiagnosticStatus.WARN if stopped or self.bad.total else DiagnosticStatus.OK
+        level = st.ERROR if state == st.FAILED else max(
+            self.level_seen, st.WARN if self.bad.total else st.OK)
+        self.level_seen = st.OK
         message = state + (' (%s)' % f.reason if f.reason else '')
+        if f.recovering(now.nanoseconds):
+            message += ', fell behind: the rest re-timed from where the base is'
+        if f.floor_worse:
+            message += ', floor worse than believed (mu %.3f)' % f.mu_used
+        if cmd is not None and f.result.moving and \
+                abs(cmd.cross_track) > 0.5 * self.p['max_cross_track_error']:
+            message += ', cross-track error %.3f m' % cmd.cross_track
         if self.pose_type is None:
             message += ', no pose source on %s' % self.pose_topic
         if self.bad.total:
             message += ', %d bad inputs ignored' % self.bad.total
         msg = DiagnosticArray()
         msg.header.stamp = now.to_msg()
-        msg.status = [diagnostic_status(self.get_fully_qualified_name(), level, message, values)]
+        msg.status = [diagnostic_status(self.get_fully_qualified_name(), _LEVELS[level],
+                                        message, values)]
         self.diag_pub.publish(msg)
 
     def destroy_node(self):
         """Send a zero command, then destroy the node."""
         try:
-            if self.follower is not None and self.follower.state in (
-                    Follower.FOLLOWING, Follower.HOLDING):
+            if self.follower is not None and self.follower.state in st.MOVING:
                 self._send((0.0, 0.0, 0.0), self.get_clock().now())
         except Exception as e:  # noqa: B902 (a context already gone)
             self.get_logger().warning('no zero cmd_vel on exit: %s' % e)

@@ -65,7 +65,7 @@ def default_schedule(points, mu):
     traction = Traction(d['half_track_width'], d['half_wheelbase'], d['mass'], d['inertia_z'],
                         d['center_of_mass'], mu, d['traction_margin'])
     return plan(points, Bounds(kin, d['max_wheel_speed'], traction=traction),
-                d['path_resolution'])
+                d['path_resolution'], smoothing=d['reference_smoothing'])
 
 
 def constant_speed_stamps(points, duration, k):
