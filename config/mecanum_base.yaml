@@ -1,4 +1,4 @@
-# mecanum_base parameters: one file for both nodes (ros2 run ... --ros-args --params-file).
+# mecanum_base parameters: one file for every node, driver, sim and follower (--params-file).
 # Wheel order everywhere: front-right, front-left, rear-left, rear-right. Units SI.
 /**:
   ros__parameters:

@@ -31,7 +31,10 @@ import pytest
 ROOT = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 PACKAGE = os.path.join(ROOT, 'mecanum_base')
 INTERFACE = os.path.join(ROOT, 'docs', 'interface.md')
-DOCS = [os.path.join(ROOT, 'README.md')] + sorted(glob.glob(os.path.join(ROOT, 'docs', '*.md')))
+DOCS = ([os.path.join(ROOT, 'README.md')] + sorted(glob.glob(os.path.join(ROOT, 'docs', '*.md')))
+        + [os.path.join(ROOT, 'bench', 'README.md')])
+CODE_PAGE = os.path.join(ROOT, 'docs', 'code.md')
+README_LINES = 250  # a newcomer reads it top to bottom; the rest lives in docs/ and bench/
 LINK = re.compile(r'!?\[[^\]]*\]\(([^)\s]+)(?:\s+"[^"]*")?\)')
 
 
@@ -215,16 +218,78 @@ def test_every_executable_is_documented_and_every_documented_one_exists():
         assert '`%s`' % name in readme, 'the README does not name %s' % name
 
 
-def test_the_readme_layout_names_every_folder_and_module():
-    layout = sections(read(os.path.join(ROOT, 'README.md')))['Layout']
+def test_the_layouts_name_every_folder_and_module():
+    """The README's layout names every folder; docs/code.md's every folder and module."""
+    readme = sections(read(os.path.join(ROOT, 'README.md')))['Layout']
+    layout = sections(read(CODE_PAGE))['Layout']
     for path in sorted(glob.glob(os.path.join(PACKAGE, '*', '__init__.py'))):
         folder = os.path.basename(os.path.dirname(path))
-        assert '`mecanum_base/%s/`' % folder in layout, \
-            'the README layout does not name the folder %s' % folder
+        for where, text in (('the README', readme), ('docs/code.md', layout)):
+            assert '`mecanum_base/%s/`' % folder in text, \
+                'the layout in %s does not name the folder %s' % (where, folder)
     for path in sorted(glob.glob(os.path.join(PACKAGE, '*', '*.py'))):
         name = os.path.relpath(path, PACKAGE)
         if not name.endswith('__init__.py'):
-            assert '`%s`' % name in layout, 'the README layout does not name %s' % name
+            assert '`%s`' % name in layout, 'the layout in docs/code.md does not name %s' % name
+
+
+def test_the_readme_is_short():
+    lines = read(os.path.join(ROOT, 'README.md')).count('\n')
+    assert lines <= README_LINES, (
+        'README.md has %d lines, more than %d: move the detail to docs/ or bench/'
+        % (lines, README_LINES))
+
+
+# A range as the documents write one: [lo, hi], (lo, hi], ... or `from lo to hi`.
+_NUMBER = r'-?\d+(?:\.\d+)?(?:e[+-]?\d+)?'
+RANGE = re.compile(r'(?P<open>[\[(])\s*(?P<lo>%s)\s*,\s*(?P<hi>%s)\s*(?P<close>[\])])'
+                   r'|\bfrom (?P<flo>%s) to (?P<fhi>%s)\b' % ((_NUMBER,) * 4), re.I)
+
+
+def ranges_in(text):
+    """Return every range written in text: (lo, hi, lo included, hi included)."""
+    out = []
+    for m in RANGE.finditer(text):
+        if m.group('flo') is not None:
+            out.append((float(m.group('flo')), float(m.group('fhi')), True, True))
+        else:
+            out.append((float(m.group('lo')), float(m.group('hi')), m.group('open') == '[',
+                        m.group('close') == ']'))
+    return out
+
+
+def accepted_ranges(p):
+    """Return the ranges the schema accepts for p: its bounds, or those its check words."""
+    if p.bounds is not None:
+        return {(float(p.bounds[0]), float(p.bounds[1]), True, True)}
+    return set(ranges_in(p.constraints()))
+
+
+@pytest.mark.parametrize('path', DOCS, ids=[os.path.relpath(p, ROOT) for p in DOCS])
+def test_every_range_a_document_gives_a_parameter_is_the_schemas(path):
+    """
+    Give every parameter the schema's range, wherever a document gives one.
+
+    In every table row that names a parameter, and every refusal quoted: the range the
+    schema accepts (inclusive bounds: `[lo, hi]` or `from lo to hi`, never `(0, 10]`).
+    """
+    text = read(path)
+    found = []
+    for table in tables(text):
+        for row in table:
+            cells = list(row.items())
+            name = code(cells[0][1]) if cells else ''
+            if name not in params.BY_NAME:
+                continue
+            said = ' '.join(cell for header, cell in cells[1:] if header != 'default')
+            found += [(name, r) for r in ranges_in(said)]
+    for name, reason in re.findall(r'parameter ([\w.]+): .*? refused, (must be [^`\n]*)', text):
+        if name in params.BY_NAME:
+            found += [(name, r) for r in ranges_in(reason)]
+    for name, r in found:
+        assert r in accepted_ranges(params.BY_NAME[name]), (
+            '%s: %s given as %s, the schema accepts %s' % (
+                os.path.relpath(path, ROOT), name, r, params.BY_NAME[name].constraints()))
 
 
 def test_every_combination_refusal_is_documented_and_every_documented_one_exists():

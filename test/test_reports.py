@@ -227,10 +227,14 @@ def test_the_ros2_control_recipe(launch, test_node, namespace):
 
 
 def test_the_readme_shows_the_wheels_and_the_recipes():
-    with open(os.path.join(os.path.dirname(__file__), '..', 'README.md')) as f:
+    root = os.path.join(os.path.dirname(__file__), '..')
+    with open(os.path.join(root, 'README.md')) as f:
         readme = f.read()
+    with open(os.path.join(root, 'docs', 'integration.md')) as f:
+        recipes = f.read()
     assert '](docs/wheels.png)' in readme and '](docs/interface.md)' in readme
+    assert '](docs/integration.md)' in readme
     for fact in ('JointGroupVelocityController', '/commands', 'joint_state_broadcaster',
                  'joint_states', 'enable_stamped_cmd_vel', 'use_stamped_cmd_vel', '`odom`',
                  '/tf'):
-        assert fact in readme, fact
+        assert fact in recipes, fact
