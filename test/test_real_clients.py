@@ -82,6 +82,20 @@ def test_an_unknown_parameter_is_warned_about_at_start_up(launch, test_node, nam
     assert proc.alive()
 
 
+def test_a_base_of_no_such_name_is_warned_about_by_the_sim_alone(launch, namespace):
+    """`robto2.esc_kp` (robot2 mistyped): the fleet sim warns; a driver cannot know, so not."""
+    own = {'robto2.esc_kp': 0.2, 'robot2.esc_kp': 0.2}
+    sim = launch('mecanum_sim', namespace=namespace,
+                 params=dict(own, robots=['robot1', 'robot2']))
+    driver = launch('mecanum_driver', namespace=namespace, params=own)
+    assert wait_until(lambda: 'ready:' in sim.output() and 'ready:' in driver.output(), 20.0)
+    out = sim.output()
+    assert ('parameter robto2.esc_kp: given, but %s/mecanum_sim has no base robto2 (its '
+            'bases: robot1, robot2; a typo?); ignored' % namespace) in out, out
+    assert out.count('WARN') == 1, out
+    assert 'WARN' not in driver.output(), driver.output()
+
+
 def fleet_file(path, own):
     """Write a fleet's params_file as docs/launch.md shows: the config, and bases' own values."""
     with open(CONFIG) as f:

@@ -59,7 +59,12 @@ def _as_declared_type(param, spec):
     return param
 
 
-def declare_schema(node, role, on_change, scopes=lambda values: {}):
+def _no_scopes(values):
+    """Return no scopes: a node of no bases but its own has no `<prefix>.<name>`."""
+    return {}
+
+
+def declare_schema(node, role, on_change, scopes=_no_scopes):
     """
     Declare the role's parameters from the schema; returns {name: value}.
 
@@ -68,7 +73,8 @@ def declare_schema(node, role, on_change, scopes=lambda values: {}):
     its value where given at start-up (a parameter file or -p), checked as its entry is,
     else not set (None: the prefix follows the shared `<name>`) until set at run time. The
     returned dict holds those too (None where not set). An override `<prefix>.<other>` of
-    a name not in names is warned about.
+    a name not in names is warned about, as is, in a node with scopes, a `<other>.<name>`
+    of a schema name under a prefix it does not have (a base's name mistyped).
 
     A value the schema refuses is refused with its reason, in one wording (params.refusal).
     At start-up every refused value is logged and the node does not start: SystemExit(1)
@@ -164,6 +170,13 @@ def declare_schema(node, role, on_change, scopes=lambda values: {}):
     for name in unknown_overrides(node, overrides, scoped_prefixes):
         logger.warning('parameter %s: given, but %s has no such parameter (a typo?); ignored'
                        % (name, node.get_fully_qualified_name()))
+    if scopes is not _no_scopes:  # the node of the bases: a base's own value of no base here
+        for name in sorted(overrides):
+            head, _, tail = name.partition('.')
+            if tail in BY_NAME and not node.has_parameter(name):
+                logger.warning('parameter %s: given, but %s has no base %s (its bases: %s; a '
+                               'typo?); ignored' % (name, node.get_fully_qualified_name(),
+                                                    head, ', '.join(scoped_prefixes) or 'none'))
     node.add_post_set_parameters_callback(lambda parameters: on_change())
     return values
 
