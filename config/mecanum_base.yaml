@@ -30,7 +30,8 @@
     wheel_radius_scale: [1.0, 1.0, 1.0, 1.0]  # effective radius of each wheel relative to wheel_radius, in wheel order
     lateral_scale: 1.0  # sideways travel relative to the nominal kinematics (roller slip makes it < 1)
     rotation_scale: 1.0  # rotation relative to the nominal kinematics (an effective a + b of k / this)
-    # mecanum_sim
+    imu_topic: ''  # a sensor_msgs/Imu of the base (imu_pose on it) to see slip with, the traction estimated; empty: none, the wheels alone (read at start-up)
+    # mecanum_sim (mass, inertia_z and center_of_mass also the driver's traction estimate and the follower's)
     mass: 10.0  # m: mass of the robot [kg]
     inertia_z: 0.35  # Iz: moment of inertia of the body about z [kg m^2]
     wheel_inertia: 0.001  # Iw: inertia of one wheel about its axle [kg m^2]
@@ -49,10 +50,11 @@
     dynamics_model: paper  # paper: eq. 12-17 as written; rigid_body: the bodies under the no-slip constraint with the centripetal terms; roller_contact: per-wheel roller friction, slip
     friction_coefficient: 0.8  # mu: roller-floor friction along each roller axis, at most mu N per wheel (roller_contact)
     rolling_resistance: 0.01  # rolling resistance across each roller, as a fraction of its normal load (rigid_body, roller_contact)
-    center_of_mass: [0.0, 0.0, 0.1]  # centre of mass [x, y in base_link, z height above the floor] [m] (rigid_body, roller_contact; the follower's load transfer)
+    center_of_mass: [0.0, 0.0, 0.1]  # centre of mass [x, y in base_link, z height above the floor] [m] (rigid_body, roller_contact; the follower's and the driver's traction)
     actual_wheel_radius_scale: [1.0, 1.0, 1.0, 1.0]  # true radius of each wheel over wheel_radius, wheel order; seen by the sim only
     actual_roller_angle: [45.0]  # the rollers' effective angle at the floor, degrees from the wheel's axle, one for all wheels or four (wheel order); seen by the sim only (rigid_body, roller_contact)
     initial_pose: [0.0, 0.0, 0.0]  # where the base starts on the floor [x, y, yaw] (read at start-up)
+    imu_pose: [0.0, 0.0, 0.0, 0.0]  # imu_link in base_link: [x, y, z, yaw] [m, rad] (the sim's IMU; the driver's imu_topic)
     # A fleet: names of bases, each under its own namespace; per-robot values as <name>.<parameter>
     robots: []  # empty: one base, as the node's own (read at start-up)
     # mecanum_follow (also: the geometry, command_rate, max_wheel_speed, the body limits, use_stamped_cmd_vel, mass, inertia_z, center_of_mass)

@@ -3,10 +3,11 @@ Runs of the simulated base with an ideal IMU, for the slip and floor tests (no R
 
 The base (physics.simulated_base) is driven by wheel setpoints of the inverse kinematics;
 its wheel feedback every 10 ms goes to a FeedbackPath, and every 5 ms an ideal IMU sample
-to it as well: the body's true yaw rate, and the mean inertial acceleration of base_link
-over the sample's period (the change of its velocity in the plane, turned into the body's
-axes at the period's middle): an integrating accelerometer. Optional white noise and
-constant biases per axis, seeded.
+to it as well: the body's mean yaw rate over the sample's period (the heading it turned,
+over the period), and its mean inertial acceleration of base_link (the change of its
+velocity in the plane, turned into the body's axes at the period's middle): as the
+simulated IMU (physics/imu.py), the mean of each over the period before the stamp.
+Optional white noise and constant biases per axis, seeded.
 """
 
 from dataclasses import dataclass, field
@@ -96,6 +97,7 @@ def drive(path=PATH, model='roller_contact', mu=0.3, imu=True, noise=(0.0, 0.0),
         sim.set_setpoint(kin.inverse(*twist))
         sim.advance(steps)
         t_ns += STEP_NS
+        turned = last[1]
         v, yaw = world_velocity()
         a_world = (v - last[0]) / (STEP_NS * 1e-9)
         mid = yaw - 0.5 * math.remainder(yaw - last[1], 2 * math.pi)
@@ -105,7 +107,8 @@ def drive(path=PATH, model='roller_contact', mu=0.3, imu=True, noise=(0.0, 0.0),
         last, last_accel = (v, yaw), a
         if imu:
             ax, ay = c_i * a[0] + s_i * a[1], -s_i * a[0] + c_i * a[1]   # into the IMU's axes
-            odom.imu(ImuSample(t_ns, sim.twist[2] + bias[2] + rng.normal(0.0, noise[1]),
+            gyro = math.remainder(yaw - turned, 2 * math.pi) / (STEP_NS * 1e-9)
+            odom.imu(ImuSample(t_ns, gyro + bias[2] + rng.normal(0.0, noise[1]),
                                ax + bias[0] + rng.normal(0.0, noise[0]),
                                ay + bias[1] + rng.normal(0.0, noise[0])), t_ns)
             judged()

@@ -14,7 +14,8 @@ import math
 from hypothesis import given, settings, strategies as st
 from mecanum_base.core.feedback import FeedbackPath, Sample
 from mecanum_base.core.kinematics import MecanumKinematics
-from mecanum_base.core.slip import END, ImuSample, LEAK, OFF, ON, SlipDetector, WARM
+from mecanum_base.core.slip import (END, ImuSample, LEAK, Motion, OFF, ON, SlipCovariance,
+                                    SlipDetector, WARM)
 from mecanum_base.physics.simulated_base import SimulatedBase
 import pytest
 from slip_runs import drive, GEOMETRY, JOINTS, PATH, STEP_NS
@@ -74,12 +75,12 @@ def test_the_demo_path_takes_its_heading_from_the_gyro_while_it_slides(demo_runs
     assert abs(yaw_alone) > 0.035
     assert abs(yaw) <= 0.005                 # the issue's target
     assert e <= e_alone / 3
-    # the covariance model's growth: what the corrections moved, at least what the wheels
-    # alone drifted (they would have been that far off)
-    slid = run.odometry.slid
-    assert math.hypot(slid[0], slid[1]) >= e_alone
-    assert slid[2] >= abs(yaw_alone)
-    assert alone.odometry.slid == [0.0, 0.0, 0.0]
+    # the covariance model (slip.SlipCovariance): the error within 3 of its standard
+    # deviations, which are below the wheels' own error (an EKF trusts the pose more than
+    # the wheels alone would deserve, but no more than it is worth)
+    grown = run.odometry.covariance
+    assert 0.0 < e <= 3.0 * math.sqrt(grown.var_xy) < e_alone
+    assert abs(yaw) <= 3.0 * math.sqrt(grown.var_yaw) < abs(yaw_alone)
 
 
 def test_a_floor_that_holds_never_slips_and_nothing_is_corrected():
@@ -89,7 +90,7 @@ def test_a_floor_that_holds_never_slips_and_nothing_is_corrected():
     run = drive(PATH, model='rigid_body', noise=NOISE, bias=BIAS, imu_pose=pose, seed=2)
     assert run.motions and all(m.imu for m in run.motions[200:])
     assert not any(m.slipping for m in run.motions)
-    assert run.odometry.slid == [0.0, 0.0, 0.0]
+    assert run.odometry.covariance.var_xy == run.odometry.covariance.var_yaw == 0.0
     a, b = alone.odometry.pose, run.odometry.pose
     assert (a.x, a.y, a.yaw) == (b.x, b.y, b.yaw)
 
@@ -125,17 +126,33 @@ class Stream:
         self.q = [0.0] * 4
         self.queue = []
 
+    def accel(self, t_ns, parts=50):
+        """
+        Return the IMU's reading at t_ns: the body's mean acceleration over the period before.
+
+        The body: the wheels' twist less the slide, so a = d(v - dv)/dt + w x (v - dv) with
+        v constant (physics/imu.py's reading: the mean over the period, stamped at its end).
+        """
+        vx, vy, wz = self.twist
+        t0, t1 = (t_ns - STEP_NS) * 1e-9, t_ns * 1e-9
+        mean = [0.0, 0.0]
+        for k in range(parts):  # the slide's mean velocity (midpoints: piecewise linear)
+            dv, _ = self.slide(t0 + (k + 0.5) * (t1 - t0) / parts)
+            mean[0] += dv[0] / parts
+            mean[1] += dv[1] / parts
+        (x1, y1), _ = self.slide(t1)
+        (x0, y0), _ = self.slide(t0)
+        return (-(x1 - x0) / (t1 - t0) - wz * (vy - mean[1]),
+                -(y1 - y0) / (t1 - t0) + wz * (vx - mean[0]))
+
     def run(self, seconds):
         """Feed `seconds` of it; return the motions judged and the odometry."""
         motions, n = [], int(round(seconds / (STEP_NS * 1e-9)))
         for i in range(1, n + 1):
             t = i * STEP_NS
-            dv, a = self.slide(t * 1e-9)  # the slide's velocity and acceleration (x, y)
             if self.until is None or t <= self.until:
-                # the body: the wheels' twist less the slide (constant twist: a = w x v)
-                vx, vy, wz = self.twist
-                ax = -wz * (vy - dv[1]) - a[0]
-                ay = wz * (vx - dv[0]) - a[1]
+                ax, ay = self.accel(t)
+                wz = self.twist[2]
                 self.queue.append((t + self.delay, ImuSample(
                     t, wz + self.bias[2] + self.rng.normal(0.0, self.noise[1]),
                     ax + self.bias[0] + self.rng.normal(0.0, self.noise[0]),
@@ -216,7 +233,7 @@ def test_an_imu_that_agrees_never_says_slip(twist, accel_noise, gyro_noise, seed
     stream = Stream(twist, still, (accel_noise, gyro_noise), (0.3, 0.2, -0.02), seed)
     motions = stream.run(5.0)
     assert not any(m.slipping for m in motions)
-    assert stream.path.slid == [0.0, 0.0, 0.0]
+    assert stream.path.covariance.var_xy == stream.path.covariance.var_yaw == 0.0
 
 
 def test_the_heading_is_the_gyros_while_the_base_slides():
@@ -241,7 +258,7 @@ def test_the_heading_is_the_gyros_while_the_base_slides():
     # the gyro's 0.35 rad over the 0.5 s, less the first interval (before it was seen)
     assert abs(turned - gyro * 0.5) <= (1.0 - gyro) * 0.02
     assert p.pose.wz == pytest.approx(gyro)
-    assert p.slid[2] > 0.1
+    assert p.covariance.var_yaw > 0.0 and p.covariance.twist_w > 0.0
 
 
 @pytest.mark.parametrize('delay_ms', [0, 3, 30, 120])
@@ -260,7 +277,8 @@ def test_an_imu_late_gives_the_same(delay_ms):
     # by the yaw rate times it
     pa, pb = ref.path.pose, late.path.pose
     turned = 0.3 * delay_ms * 1e-3
-    allowed = math.hypot(*ref.path.slid[:2]) * turned + 1e-5
+    slid = sum(math.hypot(*m.slip_velocity) * m.dt for m in a if m.slipping)
+    allowed = slid * turned + 1e-5
     assert math.hypot(pa.x - pb.x, pa.y - pb.y) <= allowed
     assert pa.yaw == pytest.approx(pb.yaw, abs=1e-5)
 
@@ -307,7 +325,7 @@ def test_an_imu_clock_that_went_back_starts_a_new_record():
             det.imu(ImuSample(t0 + i * STEP_NS))
             judged += det.motions
             if i % 2 == 0:
-                det.wheels(t0 + i * STEP_NS, (0.0, 0.0, 0.0), 0.0, 0.0)
+                det.wheels(t0 + i * STEP_NS, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
                 judged += det.motions
     late = [m for m in judged if m.t_ns < 10 ** 10]
     assert len(late) >= 190 and all(m.imu for m in late)
@@ -316,3 +334,52 @@ def test_an_imu_clock_that_went_back_starts_a_new_record():
 def test_the_thresholds_are_as_documented():
     """The constants the docs quote (docs/interface.md's slip model)."""
     assert (ON, OFF, END, LEAK, WARM) == (5.0, 3.0, 0.03, 0.1, 0.5)
+
+
+# The covariance model -------------------------------------------------------------------
+
+def judged(slipping, imu, dt=0.01, sigma_slide=0.0, sigma_yaw_rate=0.0, residual=0.0):
+    return Motion(0, dt, (0.0,) * 3, (0.0,) * 3, 0.0, 0.0, slipping, False, imu,
+                  sigma_slide=sigma_slide, sigma_yaw_rate=sigma_yaw_rate, residual=residual)
+
+
+def test_the_covariance_grows_with_a_slip_the_wheels_see():
+    """One wheel's slip of 2 rad/s (residual 1): r / 4 of it on each axis, alike throughout."""
+    cov = SlipCovariance(KIN)
+    r, k = GEOMETRY[0], KIN.k
+    for _ in range(10):
+        cov.add(judged(True, False, residual=1.0), 0.0)
+    u = 0.5 * r * 1.0
+    assert math.sqrt(cov.var_xy) == pytest.approx(10 * u * 0.01)
+    assert math.sqrt(cov.var_yaw) == pytest.approx(10 * u / k * 0.01)
+    base = [0.001, 0.002, 1e6, 1e6, 1e6, 0.01]
+    twist = cov.twist_covariance(base)
+    assert twist[0] == pytest.approx(0.001 + u * u) and twist[7] == pytest.approx(0.002 + u * u)
+    assert twist[35] == pytest.approx(0.01 + (u / k) ** 2)
+    assert [twist[i] for i in (14, 21, 28)] == [1e6] * 3
+    assert sum(twist) == pytest.approx(sum(twist[::7]))        # diagonal
+    cov.add(judged(False, False), 0.0)                         # it ends: the twist's back
+    assert cov.twist_covariance(base) == [v if i % 7 == 0 and i // 7 < 6 else 0.0
+                                          for i, v in enumerate(
+                                              [base[i // 7] if i % 7 == 0 else 0.0
+                                               for i in range(36)])]
+    grown = cov.var_xy
+    assert cov.pose_covariance(base)[0] == pytest.approx(0.001 + grown)
+    cov.reset()
+    assert cov.pose_covariance(base)[::7] == base
+
+
+def test_the_covariance_grows_with_a_slide_the_imu_sees_and_the_heading_spreads_it():
+    cov = SlipCovariance(KIN)
+    sigma_d, sigma_g = 0.002, 0.001
+    for _ in range(20):
+        cov.add(judged(True, True, sigma_slide=sigma_d, sigma_yaw_rate=sigma_g), 0.0)
+    assert cov.var_xy == pytest.approx(20 * 2 * LEAK * sigma_d ** 2 * 0.01)
+    assert cov.var_yaw == pytest.approx(20 * (sigma_g * 0.01) ** 2)
+    assert cov.twist_v == sigma_d ** 2 and cov.twist_w == 2 * sigma_g ** 2
+    # then 1 s at 0.5 m/s on the floor: the heading's error moves the position
+    std_xy, std_yaw = math.sqrt(cov.var_xy), math.sqrt(cov.var_yaw)
+    for _ in range(100):
+        cov.add(judged(False, True), 0.5)
+    assert math.sqrt(cov.var_xy) == pytest.approx(std_xy + 0.5 * std_yaw * 1.0)
+    assert cov.var_yaw == pytest.approx(std_yaw ** 2) and cov.twist_v == cov.twist_w == 0.0

@@ -7,7 +7,8 @@ sliding rollers is their mu. On the simulated base (roller_contact at a known mu
 IMU: the body's true acceleration) the estimate converges on the floor's mu to within the
 polytope's own error (the rolling resistance it leaves out: c_rr / mu, traction.py), and its
 bounds hold the floor's mu; a floor that turns worse lowers it; the wheels alone give a
-lower estimate, never above the floor.
+lower estimate, never above the floor. The follower's traction limit (TractionLimit) takes
+a worse floor at once and a better one slowly.
 """
 
 import math
@@ -15,7 +16,8 @@ import math
 from hypothesis import given, settings, strategies as st
 from mecanum_base.core.params import BY_NAME
 from mecanum_base.core.slip import Motion
-from mecanum_base.follow.floor_estimate import FloorEstimate, HOLD, MODEL
+from mecanum_base.follow.floor_estimate import (FloorEstimate, HOLD, MODEL, RETIME, RISE_TIME,
+                                                TractionLimit)
 from mecanum_base.follow.traction import Traction
 from mecanum_base.physics.simulated_base import SimulatedBase
 import numpy as np
@@ -146,3 +148,51 @@ def test_before_any_slip_there_is_no_estimate():
         assert not floor.update(motion((1.0, 0.5, 0.0)))
     assert floor.estimate is None and floor.high == math.inf
     assert floor.low > 0.0
+
+
+# The follower's traction limit ------------------------------------------------------------
+
+def test_a_worse_floor_is_taken_at_once_and_never_above_the_coefficient():
+    limit = TractionLimit(0.6)
+    assert limit.used == 0.6
+    assert limit.estimate(0.15, 1_000_000_000) == 0.15 and limit.used == 0.15
+    assert limit.estimate(0.1, 1_010_000_000) == 0.1
+    other = TractionLimit(0.6)
+    assert other.estimate(0.9, 0) is None and other.used == 0.6   # believed: the lower
+    for k in range(1, 2000):
+        assert other.update(k * 20_000_000) is None
+    assert other.used == 0.6
+
+
+def test_without_adapt_traction_the_estimate_is_not_used():
+    limit = TractionLimit(0.6, adapt=False)
+    assert limit.estimate(0.15, 0) is None and limit.used == 0.6
+    limit.configure(0.6, adapt=True)          # turned on: the estimate held is taken
+    assert limit.used == 0.15
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.floats(0.05, 0.5), st.floats(1.05, 6.0), st.integers(5, 100))
+def test_a_better_floor_is_trusted_slowly(low, ratio, period_ms):
+    """After a drop to low, an estimate ratio times better: approached over RISE_TIME."""
+    coefficient = low * ratio
+    limit = TractionLimit(coefficient)
+    limit.estimate(low, 0)
+    assert limit.estimate(coefficient * 2.0, period_ms * 1_000_000) in (None, pytest.approx(
+        low * (1 + RETIME), rel=0.5))
+    t_ns, used, retimed = period_ms * 1_000_000, [limit.used], 0
+    while t_ns < 10 * RISE_TIME * 1e9:
+        t_ns += period_ms * 1_000_000
+        new = limit.update(t_ns)
+        if new is not None:
+            retimed += 1
+            # each re-timing a step of at least RETIME, but for the last, up to the target
+            assert new >= used[-1] * (1 + RETIME) * (1 - 1e-12) or new == coefficient
+            used.append(new)
+        # never ahead of the exponential approach (but for its last 1 % of a step: arrived),
+        # never above the coefficient
+        approach = coefficient - (coefficient - low) * math.exp(-t_ns * 1e-9 / RISE_TIME)
+        assert limit.used <= approach + 0.01 * RETIME * coefficient
+        assert limit.used <= coefficient
+    assert limit.used == coefficient
+    assert retimed <= math.log(ratio) / math.log(1 + RETIME) + 2

@@ -17,15 +17,15 @@ the interval integrated on the arc (odometry.Odometry, SE(2) exponential).
 
 With an IMU (`imu`), each interval is also compared with it (slip.SlipDetector): while the
 base slides, the pose takes the gyro's rotation and the wheels' displacement less the slide,
-and `slid` adds up how far those corrections moved it (the odometry's covariance model,
-docs/interface.md).
+and `covariance` (slip.SlipCovariance) grows with the slip detected (the odometry's
+covariance model, docs/interface.md).
 """
 
 import math
 
 from mecanum_base.core.joints import joint_indices
 from mecanum_base.core.odometry import Odometry
-from mecanum_base.core.slip import SlipDetector
+from mecanum_base.core.slip import SlipCovariance, SlipDetector
 
 # Feedback of wheels turning this many times max_wheel_speed is not believed: absurd
 # speeds are dropped; positions that moved this fast are an encoder reset.
@@ -106,8 +106,7 @@ class FeedbackPath:
                  wheel_position_wrap=0.0, imu=False, imu_pose=(0.0, 0.0, 0.0, 0.0)):
         self.pose = Odometry()    # the one pose: this path is its only writer
         self.slip = 0.0
-        self.slid = [0.0, 0.0, 0.0]  # |corrections| of the slides: x, y in odom; yaw
-        self.detector = None
+        self.detector = self.covariance = None
         self.encoder_resets = 0   # wheels found restarted
         self.feedback_gaps = 0
         self.time_resets = 0
@@ -132,8 +131,10 @@ class FeedbackPath:
         self.feedback_timeout_ns = int(feedback_timeout_ns)
         if self.detector is None:
             self.detector = SlipDetector(kinematics, feedback_timeout_ns, imu, imu_pose)
+            self.covariance = SlipCovariance(kinematics)
         else:
             self.detector.configure(kinematics, feedback_timeout_ns, imu, imu_pose)
+            self.covariance.configure(kinematics)
         self.max_wheel_speed = max_wheel_speed
         self.wheel_position_wrap = wheel_position_wrap
         names = list(joint_names)
@@ -152,7 +153,7 @@ class FeedbackPath:
     def reset_pose(self):
         """Pose and twist back to zero, and what the slides added (the timeline stays)."""
         self.pose.reset()
-        self.slid = [0.0, 0.0, 0.0]
+        self.covariance.reset()
 
     def imu(self, sample, now_ns):
         """
@@ -166,22 +167,18 @@ class FeedbackPath:
             return self.IMU_NOT_FINITE
         if not sample.stamp_ns:
             sample.stamp_ns = now_ns
-        self._correct(self.detector.imu(sample))
+        self._judged(self.detector.imu(sample))
         return None
 
-    def _correct(self, correction):
-        """Move the pose by a slide's correction (base_link), and add it to `slid`."""
-        if correction is None:
-            return
+    def _judged(self, correction):
+        """Move the pose by a slide's correction (base_link); grow the covariance."""
         pose = self.pose
-        dx, dy, dyaw = correction
-        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
-        slid = self.slid
-        slid[0] += abs(c * dx - s * dy)
-        slid[1] += abs(s * dx + c * dy)
-        slid[2] += abs(dyaw)
-        pose.integrate(dx, dy, dyaw)
-        pose.vx, pose.vy, pose.wz = self.detector.twist(*self._wheel_twist)
+        if correction is not None:
+            pose.integrate(*correction)
+            pose.vx, pose.vy, pose.wz = self.detector.twist(*self._wheel_twist)
+        speed = math.hypot(pose.vx, pose.vy)
+        for m in self.detector.motions:
+            self.covariance.add(m, speed)
 
     def update_open_loop(self, twist, t_ns):
         """
@@ -340,8 +337,9 @@ class FeedbackPath:
         self.slip = self.kinematics.slip(w_end)
         self.pose.update(displacement, twist)
         self._wheel_twist = twist
-        self._correct(self.detector.wheels(t, twist, displacement[2], self.slip))
+        correction = self.detector.wheels(t, twist, displacement, self.slip)
         self.pose.vx, self.pose.vy, self.pose.wz = self.detector.twist(*twist)
+        self._judged(correction)
         return result
 
     def _clock_jumped(self, q, prev_q, w, prev_w):

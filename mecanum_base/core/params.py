@@ -128,6 +128,14 @@ def roller_angles(v):
     return None
 
 
+def imu_pose_4(v):
+    """Reason v is refused, or None."""
+    values = list(v)
+    if len(values) != 4 or not all(_finite(x) and abs(x) <= 100.0 for x in values):
+        return 'must be 4 finite numbers [x, y, z, yaw] in m and rad, each at most 100 in size'
+    return None
+
+
 def six_non_negative(v):
     """Reason v is refused, or None."""
     values = list(v)
@@ -290,10 +298,17 @@ SCHEMA = (
     Param('rotation_scale', 1.0,
           'rotation relative to the nominal kinematics (an effective a + b of k / this)',
           frozenset((DRIVER,)), scale_factor, SCALE_RANGE),
+    # Driver: slip seen from an IMU (core/slip.py) and the floor's traction estimated
+    # (follow/floor_estimate.py, from the body's mass, inertia_z and center_of_mass).
+    Param('imu_topic', '',
+          'a sensor_msgs/Imu of the base (imu_pose on it) to see slip with: slipping on '
+          '/diagnostics, the heading rate from its gyro while the base slides, the traction '
+          'estimate from its accelerations; empty: none, the wheels alone (read at start-up)',
+          frozenset((DRIVER,))),
     # Simulated base: the paper's dynamic model (eq. 12-17) and the ESCs.
-    Param('mass', 10.0, 'm: mass of the robot [kg]', SIM_FOLLOW, bounds=(0.01, 1.0e4)),
+    Param('mass', 10.0, 'm: mass of the robot [kg]', ALL, bounds=(0.01, 1.0e4)),
     Param('inertia_z', 0.35, 'Iz: moment of inertia of the body about z [kg m^2]',
-          SIM_FOLLOW, bounds=(1.0e-6, 1.0e5)),
+          ALL, bounds=(1.0e-6, 1.0e5)),
     Param('wheel_inertia', 0.001, 'Iw: inertia of one wheel about its axle [kg m^2]',
           frozenset((SIM,)), bounds=(1.0e-9, 100.0)),
     Param('viscous_friction', 0.01, 'D_M = d I: viscous friction at each wheel [N m s/rad]',
@@ -335,7 +350,8 @@ SCHEMA = (
           '(rigid_body, roller_contact)', frozenset((SIM,)), bounds=(0.0, 1.0)),
     Param('center_of_mass', [0.0, 0.0, 0.1],
           'centre of mass [x, y in base_link, z height above the floor] [m] (rigid_body, '
-          "roller_contact; the follower's load transfer)", SIM_FOLLOW, center_of_mass_point),
+          "roller_contact; the follower's and the driver's traction)", ALL,
+          center_of_mass_point),
     Param('actual_wheel_radius_scale', [1.0, 1.0, 1.0, 1.0],
           'true radius of each wheel over wheel_radius, wheel order; seen by the sim only',
           frozenset((SIM,)), four_radius_scales),
@@ -346,6 +362,9 @@ SCHEMA = (
     Param('initial_pose', [0.0, 0.0, 0.0],
           'where the base starts on the floor: [x, y, yaw] [m, m, rad] in the ground_truth '
           'frame (read at start-up)', frozenset((SIM,)), pose_2d),
+    Param('imu_pose', [0.0, 0.0, 0.0, 0.0],
+          'where the IMU (imu_link) sits on the base: [x, y, z, yaw] in base_link [m, rad]',
+          BOTH, imu_pose_4),
     # Simulated base: a fleet in one process (fleet.py).
     Param('robots', [],
           'names of the bases of a fleet, each under its own namespace (robot1/wheel_states); '

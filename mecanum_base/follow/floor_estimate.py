@@ -198,3 +198,70 @@ class FloorEstimate:
         self.estimate = m
         self.low = max(m * (1.0 - MODEL) - SIGMAS * sigma, 0.0)
         self.high = m * (1.0 + MODEL) + SIGMAS * sigma
+
+
+RISE_TIME = 5.0   # s: the time constant over which a better floor is trusted
+RETIME = 0.05     # a rise re-times the rest of the path once the mu moved by this share
+
+
+class TractionLimit:
+    """
+    The mu the follower times with: the lower of its traction_coefficient and the estimate.
+
+    `estimate(mu, now_ns)` per estimate received (the driver's `traction`), `update(now_ns)`
+    per control tick; each returns the mu to time with from now when it changed enough to
+    re-time the rest of the path, else None. An estimate below the mu used is taken at once
+    (the floor is worse: every moment at the old mu slides); one above is approached
+    slowly, mu_used += (target - mu_used) (1 - exp(-dt / RISE_TIME)), and taken when it moved
+    by RETIME of it (the floor may be better only here; a re-timing each tick would chase
+    it), and when within 1 % of such a step of the target, the target. With adapt False
+    (adapt_traction) the estimate is not used: the coefficient is.
+    """
+
+    def __init__(self, coefficient, adapt=True):
+        self.estimated = None   # the newest estimate
+        self.used = float(coefficient)
+        self._rising = self.used
+        self._t_ns = None
+        self.configure(coefficient, adapt)
+
+    def configure(self, coefficient, adapt=True):
+        """Take a new traction_coefficient and adapt_traction: the mu used is the lower."""
+        self.coefficient, self.adapt = float(coefficient), bool(adapt)
+        target = self.target
+        self.used = self._rising = target
+
+    @property
+    def target(self):
+        """Return the mu to time with once trusted: the lower of the coefficient and estimate."""
+        if not self.adapt or self.estimated is None:
+            return self.coefficient
+        return min(self.coefficient, self.estimated)
+
+    def estimate(self, mu, now_ns):
+        """Take an estimate of the floor's mu (finite, > 0); return a new mu to use, or None."""
+        self.estimated = float(mu)
+        if self.target < self.used:
+            self.used = self._rising = self.target
+            self._t_ns = now_ns
+            return self.used
+        return self.update(now_ns)
+
+    def update(self, now_ns):
+        """Let the mu used rise towards a better target; return it when re-timed, or None."""
+        last, self._t_ns = self._t_ns, now_ns
+        target = self.target
+        if target <= self._rising or last is None or now_ns <= last:
+            if target < self._rising:
+                self.used = self._rising = target
+                return target
+            return None
+        k = 1.0 - math.exp(-(now_ns - last) * 1e-9 / RISE_TIME)
+        self._rising += (target - self._rising) * k
+        if target - self._rising <= RETIME * self.used * 0.01:
+            self._rising = target  # (an approach that never ends: arrived)
+        if self._rising - self.used >= RETIME * self.used or (
+                self._rising == target != self.used):
+            self.used = self._rising
+            return self.used
+        return None

@@ -1,4 +1,10 @@
-"""mecanum_driver: cmd_vel -> four wheel speed commands; wheel_states -> odom (and /tf)."""
+"""
+mecanum_driver: cmd_vel -> four wheel speed commands; wheel_states -> odom (and /tf).
+
+With an IMU (imu_topic), slip seen against it (core/slip.py): on /diagnostics, in the
+odometry (the gyro's heading while the base slides; covariances grown by the slip), and
+the floor's traction estimated (follow/floor_estimate.py) on `traction`.
+"""
 
 import array
 import math
@@ -13,7 +19,9 @@ from mecanum_base.core.frames import frame_ids
 from mecanum_base.core.kinematics import MecanumKinematics
 from mecanum_base.core.limits import TwistLimiter
 from mecanum_base.core.params import DRIVER
+from mecanum_base.core.slip import ImuSample
 from mecanum_base.core.stamps import set_stamp, stamp_ns
+from mecanum_base.follow.floor_estimate import FloorEstimate
 from mecanum_base.ros.parameters import declare_schema
 from mecanum_base.ros.reporting import (BadInput, cmd_vel_rule, diagnostic_status, sole_publisher,
                                         started)
@@ -22,8 +30,9 @@ from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 try:  # tf2_msgs is not on PyPI: publish /tf only where it is installed
@@ -32,6 +41,9 @@ except ImportError:
     TFMessage = None
 
 _AXES = ('linear.x', 'linear.y', 'angular.z')
+_FLOOR = ('half_track_width', 'half_wheelbase', 'mass', 'inertia_z', 'center_of_mass')
+TRACTION_STEP = 0.001  # the estimate is published again when it moved this much
+EVENT_PERIOD_NS = 100_000_000  # a slip's onset and end said at once, at most this often
 _NO_CLOCK = 'no_clock'  # bad input: a cmd_vel on sim time before the first /clock
 
 
@@ -47,7 +59,16 @@ class MecanumDriver(Node):
         self._wheel_msg = Float64MultiArray()
         self._sample = Sample()
         self._stamp = Time()
-        self.command = self.feedback = self.watch = None
+        self.command = self.feedback = self.watch = self.floor = None
+        self.imu_topic = None          # read at start-up
+        self._imu_sample = ImuSample()
+        self._covariances = None       # what the odometry's covariances were grown by
+        self._slipping = False         # as last said
+        self._slip_peak = 0.0          # the most slip since the last status [m/s]
+        self._slips_seen = 0           # slips at the last status
+        self.slips = 0                 # onsets so far
+        self._event_ns = None          # steady time of the last status said for an event
+        self._traction_sent = None
         self.command_timer = self.deadline_timer = None
         self.wheel_pub = None
         self.p = None
@@ -70,6 +91,11 @@ class MecanumDriver(Node):
         self.create_subscription(TwistStamped if stamped else Twist, 'cmd_vel',
                                  self._on_cmd_vel_stamped if stamped else self._on_cmd_vel, 10)
         self.create_subscription(JointState, 'wheel_states', self._on_wheel_states, 10)
+        if self.imu_topic:  # best effort: takes a sensor's (best-effort) stream and the sim's
+            self.create_subscription(Imu, self.imu_topic, self._on_imu, QoSProfile(
+                depth=50, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self.traction_pub = self.create_publisher(Float64, 'traction', QoSProfile(
+            depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
         self.wheel_pub = self.create_publisher(Float64MultiArray, 'wheel_commands', 10)
         self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
         self.tf_pub = self.create_publisher(TFMessage, '/tf', 10) if TFMessage else None
@@ -77,8 +103,10 @@ class MecanumDriver(Node):
         self.create_service(Trigger, 'reset_odometry', self._on_reset_odometry)
         self.create_timer(1.0, self._publish_diagnostics, clock=self.steady)
         self.create_timer(WATCH_PERIOD_NS * 1e-9, self._on_watch, clock=self.steady)
-        self.topic_watch = started(self, 'odometry %s' % (
-            'open loop, from the commands' if self.p['open_loop'] else 'from wheel_states'), [
+        self.topic_watch = started(self, 'odometry %s%s' % (
+            'open loop, from the commands' if self.p['open_loop'] else 'from wheel_states',
+            ', slip seen from the IMU on %s' % self.resolve_topic_name(self.imu_topic)
+            if self.imu_topic else ', slip from the wheels alone (no imu_topic)'), [
             cmd_vel_rule(stamped), sole_publisher('wheel_commands', 'mecanum_driver'),
             sole_publisher('wheel_states', 'mecanum_sim or wheel feedback node')])
 
@@ -100,21 +128,26 @@ class MecanumDriver(Node):
         period_ns = round(1e9 / p['command_rate'])
         timeout_ns = round(p['cmd_vel_timeout'] * 1e9)
         command = (kinematics, limiter, p['max_wheel_speed'], timeout_ns, period_ns)
+        if self.imu_topic is None:
+            self.imu_topic = p['imu_topic'].strip()
         feedback = (kinematics, p['wheel_joint_names'], round(p['feedback_timeout'] * 1e9),
-                    p['max_wheel_speed'], p['wheel_position_wrap'])
+                    p['max_wheel_speed'], p['wheel_position_wrap'], bool(self.imu_topic),
+                    p['imu_pose'])
+        floor = [p[name] for name in _FLOOR]
         if self.command is None:
             self.command = CommandPath(*command)
             self.feedback = FeedbackPath(*feedback)
             self.watch = ClockWatch(timeout_ns)
+            self.floor = FloorEstimate(*floor)
         else:  # the pose, the last command and the stream's timing stay
             self.command.configure(*command)
             self.feedback.configure(*feedback)  # a new joint mapping starts a new interval
             self.watch.configure(timeout_ns)
+            self.floor.configure(*floor)
         # One Odometry message, filled in place per feedback: what does not change is set here.
         odom = self._odom_msg = Odometry()
         odom.header.frame_id, odom.child_frame_id = frame_ids(p)
-        odom.pose.covariance = _diagonal(p['pose_covariance_diagonal'])
-        odom.twist.covariance = _diagonal(p['twist_covariance_diagonal'])
+        self._covariances = None  # filled at the next odometry
         if TFMessage is not None:  # and one /tf message, odom -> base_link, likewise
             t = TransformStamped(child_frame_id=odom.child_frame_id)
             t.header.frame_id = odom.header.frame_id
@@ -294,10 +327,53 @@ class MecanumDriver(Node):
                 self.bad(reason, 'wheel_states: %s' % f.detail)
                 return
             self._log_fault(reason)
+        if f.detector.motions:
+            self._judged()
         t_ns = f.newest_ns
         stamp = self._stamp
         set_stamp(stamp, t_ns)
         self._publish_odometry(stamp)
+
+    def _on_imu(self, msg):
+        s = self._imu_sample
+        s.stamp_ns = stamp_ns(msg.header.stamp)
+        w, a = msg.angular_velocity, msg.linear_acceleration
+        s.gyro_z, s.accel_x, s.accel_y = w.z, a.x, a.y
+        f = self.feedback
+        reason = f.imu(s, self.get_clock().now().nanoseconds)
+        if reason is not None:
+            self.bad(reason, '%s: %s' % (self.imu_topic, f.detail))
+        elif f.detector.motions:
+            self._judged()
+
+    def _judged(self):
+        """Take the intervals the slip detector judged: the floor estimate, the slip said."""
+        detector, floor = self.feedback.detector, self.floor
+        for m in detector.motions:
+            floor.update(m)
+            if m.onset:
+                self.slips += 1
+        if detector.slipping:
+            self._slip_peak = max(self._slip_peak, detector.slip)
+        if detector.slipping != self._slipping:
+            self._slipping = detector.slipping
+            if detector.slipping:
+                self.get_logger().warning(
+                    'slipping: %.3f m/s (%s): the odometry takes %s (slips: %d)' % (
+                        detector.slip, 'the IMU and the wheels disagree' if self.imu_topic
+                        else "the wheels' residual", "the IMU's motion" if self.imu_topic
+                        else 'the wheels still, its covariance grown', self.slips),
+                    throttle_duration_sec=2.0)
+            steady_ns = self.steady.now().nanoseconds  # (an end is always said)
+            if not detector.slipping or self._event_ns is None or \
+                    steady_ns - self._event_ns >= EVENT_PERIOD_NS:
+                self._event_ns = steady_ns
+                self._publish_diagnostics(event=True)
+        estimate = floor.estimate
+        if estimate is not None and (self._traction_sent is None or abs(
+                estimate - self._traction_sent) >= TRACTION_STEP):
+            self._traction_sent = estimate
+            self.traction_pub.publish(Float64(data=float(estimate)))
 
     def _log_fault(self, reason):
         f, log = self.feedback, self.get_logger()
@@ -325,6 +401,12 @@ class MecanumDriver(Node):
         if not math.isfinite(x + y + vx + vy + wz + qz + qw):  # final guard: never a NaN
             self.bad('nan_output', 'odometry not finite: not published')
             return
+        cov = self.feedback.covariance
+        grown = (cov.var_xy, cov.var_yaw, cov.twist_v, cov.twist_w)
+        if grown != self._covariances:  # (a list converted per message would cost)
+            self._covariances = grown
+            msg.pose.covariance = cov.pose_covariance(self.p['pose_covariance_diagonal'])
+            msg.twist.covariance = cov.twist_covariance(self.p['twist_covariance_diagonal'])
         msg.header.stamp = stamp
         position = msg.pose.pose.position
         position.x, position.y = x, y
@@ -351,7 +433,8 @@ class MecanumDriver(Node):
         self.get_logger().info(response.message)
         return response
 
-    def _publish_diagnostics(self):
+    def _publish_diagnostics(self, event=False):
+        """Publish the status: each second, and at once (event) as a slip starts or ends."""
         now = self.get_clock().now()
 
         def age(t_ns):
@@ -372,8 +455,24 @@ class MecanumDriver(Node):
             'feedback_clock_offset': f.clock_offset_ns * 1e-9,
             'clock_stops': self.watch.stops,
         }
+        detector, floor = f.detector, self.floor
+        slipped = self.slips - self._slips_seen
+        peak = max(self._slip_peak, detector.slip)
+        values.update({
+            'slipping': detector.slipping,
+            'slip': peak,
+            'slips': self.slips,
+            'traction_estimate': math.nan if floor.estimate is None else float(floor.estimate),
+            'traction_estimate_low': float(floor.low),
+            'traction_estimate_high': float(floor.high),
+        })
+        if not event:  # the second's status: what slipped in it, then from the newest
+            self._slips_seen = self.slips
+            self._slip_peak = 0.0
         values.update(('bad_input.' + k, v) for k, v in sorted(self.bad.counts.items()))
-        resets, self._resets_seen = f.encoder_resets - self._resets_seen, f.encoder_resets
+        resets = f.encoder_resets - self._resets_seen
+        if not event:
+            self._resets_seen = f.encoder_resets
         stale = not self.p['open_loop'] and not (
             0.0 <= values['feedback_age'] <= self.p['feedback_timeout'])
         # what is wrong, the worst first
@@ -382,6 +481,7 @@ class MecanumDriver(Node):
             (resets, '%d encoder resets in the last second (an ESC rebooting?)' % resets),
             (f.clock_offset_ns, "wheel_states' clock %.3f s ahead of ours"
              % (f.clock_offset_ns * 1e-9)),
+            (detector.slipping, 'slipping: %.3f m/s' % peak),
             (self.bad.total, '%d bad inputs ignored' % self.bad.total)) if wrong]
         level = DiagnosticStatus.WARN if warnings else DiagnosticStatus.OK
         if self._clock_stopped:
@@ -395,6 +495,9 @@ class MecanumDriver(Node):
                             % self.watch.waited_for(steady_ns))
             if self.watch.wait_long(steady_ns):
                 level = DiagnosticStatus.WARN
+        if not detector.slipping and (slipped or peak):  # said, not a warning: it is over
+            warnings.append('slipped %d times since the last status, up to %.3f m/s'
+                            % (slipped, peak))
         message = '; '.join(warnings) or 'ok'
         msg = DiagnosticArray()
         msg.header.stamp = now.to_msg()
@@ -405,13 +508,6 @@ class MecanumDriver(Node):
 def _plain(value):
     """Give a parameter's value as the schema has it (rclpy hands double arrays as array)."""
     return list(value) if isinstance(value, array.array) else value
-
-
-def _diagonal(six):
-    cov = [0.0] * 36
-    for i, v in enumerate(six):
-        cov[7 * i] = float(v)
-    return cov
 
 
 main = main_for(MecanumDriver)
