@@ -36,7 +36,7 @@ import math
 
 from mecanum_base.core.joints import joint_indices
 from mecanum_base.core.kinematics import MecanumKinematics
-from mecanum_base.core.odometry import Odometry, wrap_angle
+from mecanum_base.core.odometry import Odometry, pose_steps, wrap_angle
 from mecanum_base.core.params import SCALE_RANGE
 import numpy as np
 
@@ -46,7 +46,9 @@ MIN_WINDOWS = 12           # windows of the fit: twice the six unknowns
 MIN_MOVEMENT = 0.01        # m (and rad): less, and the reference never moved
 MIN_TRAVEL = 0.1           # m of forward and of sideways travel, summed over windows
 MIN_ROTATION = 0.5         # rad of rotation, summed over windows
-MAX_CONDITION = 1e8        # of the fit's Jacobian: beyond it the factors are not determined
+# Of the fit's Jacobian: beyond it the factors are not determined. (Not the body's bound of
+# physics.contact.MAX_CONDITION: another matrix, and double precision has more room here.)
+JACOBIAN_MAX_CONDITION = 1e8
 GAP_FACTOR = 3.0           # an interval this many times the median one is a gap (Run)
 # A roller that slides puts tens of percent of the wheel speed into the null mode; rolling
 # wheels with the fitted factors leave the ESC loops' transients there, 1-2 % in the
@@ -127,6 +129,29 @@ def integrate(kinematics, dq):
     for u in np.asarray(dq, dtype=float) @ kinematics.J_pinv.T:
         odo.integrate(*u)
     return odo.x, odo.y, odo.yaw
+
+
+def integrate_windows(kinematics, increments):
+    """
+    Integrate the driver's odometry over each window's increments at once: (windows x 3).
+
+    increments: one (n x 4) array of wheel increments per window. The windows of one length
+    go through odometry.pose_steps together, the window the array axis: the same floats as
+    integrate, window by window, without a Python step per interval and window.
+    """
+    out = np.zeros((len(increments), 3))
+    by_length = {}
+    for i, dq in enumerate(increments):
+        by_length.setdefault(len(dq), []).append(i)
+    for n, which in by_length.items():
+        if n == 0:
+            continue  # no interval: the start pose
+        u = np.stack([np.asarray(increments[i], dtype=float) @ kinematics.J_pinv.T
+                      for i in which], axis=1)  # (n, windows, 3)
+        start = np.zeros(len(which))
+        out[which] = np.column_stack(pose_steps(start, start, start,
+                                                u[..., 0], u[..., 1], u[..., 2]))
+    return out
 
 
 def interpolate_poses(t_ns, ref_t_ns, ref_poses):
@@ -275,8 +300,8 @@ class Run:
 
     def predictions(self, kinematics):
         """Predict every window's relative pose (windows x 3) with the driver's odometry."""
-        return np.array([integrate(kinematics, self.window_increments(a, b))
-                         for a, b in self.windows])
+        return integrate_windows(kinematics, [self.window_increments(a, b)
+                                              for a, b in self.windows])
 
     def residuals(self, kinematics):
         """Return each window's residual, dx, dy and k dyaw in m, flattened."""
@@ -335,7 +360,7 @@ def _gauss_newton(run, geometry, start, max_iterations):
             jac[:, j] = (run.residuals(_kinematics(geometry, p + dp))
                          - run.residuals(_kinematics(geometry, p - dp))) / (2 * h)
         sv = np.linalg.svd(jac, compute_uv=False)
-        if not sv[-1] > sv[0] / MAX_CONDITION:
+        if not sv[-1] > sv[0] / JACOBIAN_MAX_CONDITION:
             raise CalibrationError('the run does not determine the six factors (condition '
                                    'number %.3g): drive forward, sideways and rotating'
                                    % (sv[0] / max(sv[-1], 1e-300)))
