@@ -35,7 +35,7 @@ def traction(mu, margin=0.8):
     return Traction(A, B, 10.0, 0.35, (0.0, 0.0, 0.1), mu, margin)
 
 
-def turning_lemniscate(n=4000, turns=1.0):
+def turning_lemniscate(n=800, turns=1.0):
     """Make Gerono's lemniscate 2 m x 1 m, its yaw turning 2 pi turns along it."""
     t = np.linspace(0.0, 2.0 * math.pi, n + 1)
     return np.column_stack([np.sin(t), 0.5 * np.sin(2.0 * t), turns * t])

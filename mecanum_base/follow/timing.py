@@ -29,7 +29,7 @@ state (`Schedule.rest_from`) by a forward pass alone. It converges with the reso
 where it asks for more than the bounds give.
 """
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 import math
 
 from mecanum_base.core.kinematics import MecanumKinematics
@@ -85,6 +85,18 @@ class Rows:
     B: np.ndarray
     C: np.ndarray
     names: np.ndarray
+    _upper: list = field(default=None, init=False, repr=False, compare=False)
+
+    def upper(self):
+        """Per node the rows bounding u from above as (p, r) lists: u <= p - r x (cached)."""
+        if self._upper is None:
+            up = self.A > 0
+            with np.errstate(divide='ignore', invalid='ignore'):
+                p = np.where(up, self.C / np.where(up, self.A, 1.0), 0.0)
+                r = np.where(up, self.B / np.where(up, self.A, 1.0), 0.0)
+            self._upper = [(p[i, up[i]].tolist(), r[i, up[i]].tolist())
+                           for i in range(len(self.A))]
+        return self._upper
 
 
 def rows(grid, bounds):
@@ -451,23 +463,24 @@ def _rest(tm, s_abs, speed, past=None):
     f = (s_abs - grid.s[i]) / grid.ds[i]
     dq0 = (1.0 - f) * grid.dq[i] + f * grid.dq[i + 1] if not grid.stop[i + 1] else grid.d[i]
     k0 = _reach(rw, i, ds0, K[i + 1])
-    idx = np.arange(i, len(grid.s))   # node 0 is s_abs on interval i, then nodes i+1..
+    # node 0 is s_abs on interval i (its rows node i's), then nodes i+1..
     x0 = min(max(float(speed), 0.0) ** 2, k0)
     ds = np.concatenate([[ds0], grid.ds[i + 1:]])
     Kt = np.concatenate([[k0], K[i + 1:]])
-    sub = Rows(rw.x_vel[idx], rw.vel_name[idx], rw.A[idx], rw.B[idx], rw.C[idx], rw.names)
     q = np.vstack([q0, grid.q[i + 1:]])
     dq = np.vstack([dq0, grid.dq[i + 1:]])
     d = grid.d[i:]
     stop = np.concatenate([[False], grid.stop[i + 1:]])
-    out = _forward(sub, ds, Kt, x0, q, dq, d, grid.length - s_abs, stop, tm.window)
+    out = _forward(rw, ds, Kt, x0, q, dq, d, grid.length - s_abs, stop, tm.window, i)
     out.timing, out.s_start, out.past = tm, s_abs, past
     return out
 
 
-def _forward(rw, ds, K, x0, q, dq, d, length, stop=None, window=0.0):
+def _forward(rw, ds, K, x0, q, dq, d, length, stop=None, window=0.0, first=0):
     """
     Pass forward from x0: the largest u per interval inside the rows and K.
+
+    Interval j's rows are rw's of node first + j (a rest re-timed from inside a grid).
 
     At each stop (a corner the base stops at) it rests 2 window [s]: the reference's
     smoothing over [t - window, t + window] (`reference`) then comes to rest at the vertex
@@ -476,12 +489,7 @@ def _forward(rw, ds, K, x0, q, dq, d, length, stop=None, window=0.0):
     """
     n = len(ds) + 1
     two_ds = 2.0 * ds
-    A, B, C = rw.A[:n - 1], rw.B[:n - 1], rw.C[:n - 1]
-    up = A > 0
-    with np.errstate(divide='ignore', invalid='ignore'):
-        p = np.where(up, C / np.where(up, A, 1.0), 0.0)   # u <= p - r x on each row
-        r = np.where(up, B / np.where(up, A, 1.0), 0.0)
-    rows_of = [(list(p[i, up[i]]), list(r[i, up[i]])) for i in range(n - 1)]
+    rows_of = rw.upper()[first:first + n - 1]
     Kl, two = K.tolist(), two_ds.tolist()
     x = [0.0] * n
     x[0] = min(float(x0), Kl[0])
@@ -496,7 +504,7 @@ def _forward(rw, ds, K, x0, q, dq, d, length, stop=None, window=0.0):
         x[i + 1] = min(max(xn, 0.0), Kl[i + 1])
     x = np.array(x)
     u = (x[1:] - x[:-1]) / two_ds
-    bound = _bindings(rw, u, x[:-1])
+    bound = _bindings(rw, u, x[:-1], first)
     sd = np.sqrt(x)
     dt = two_ds / np.maximum(sd[:-1] + sd[1:], 1e-300)
     t = np.concatenate([[0.0], np.cumsum(dt)])
@@ -528,15 +536,16 @@ def _dwell(sch, nodes, dwell):
         bound=np.insert(sch.bound, nodes, sch.bound[nodes - 1]))
 
 
-def _bindings(rw, u, x):
+def _bindings(rw, u, x, first=0):
     """Name the bound nearest its limit on each interval: the largest share used."""
     n = len(u)
-    x_vel = rw.x_vel[:n]
+    sl = slice(first, first + n)
+    x_vel = rw.x_vel[sl]
     with np.errstate(divide='ignore', invalid='ignore'):
         vel = np.where((x_vel > 0) & np.isfinite(x_vel), np.sqrt(x / x_vel), 0.0)
-        out = np.array(rw.vel_name[:n], dtype=object)
+        out = np.array(rw.vel_name[sl], dtype=object)
         if rw.A.shape[1]:
-            used = (rw.A[:n] * u[:, None] + rw.B[:n] * x[:, None]) / rw.C[:n]
+            used = (rw.A[sl] * u[:, None] + rw.B[sl] * x[:, None]) / rw.C[sl]
             j = np.argmax(used, axis=1)
             top = used[np.arange(n), j]
             more = top > vel
