@@ -48,10 +48,10 @@ def _path(points, frame='odom'):
     return msg
 
 
-def _start(launch, test_node, ns):
-    procs = [launch('mecanum_sim', namespace=ns, params=SIM),
+def _start(launch, test_node, ns, sim=None, follower=None):
+    procs = [launch('mecanum_sim', namespace=ns, params={**SIM, **(sim or {})}),
              launch('mecanum_driver', namespace=ns, params=DRIVER),
-             launch('mecanum_follow', namespace=ns, params=FOLLOWER)]
+             launch('mecanum_follow', namespace=ns, params={**FOLLOWER, **(follower or {})})]
     diag = test_node.collect(DiagnosticArray, '/diagnostics', depth=1000)
     truth = test_node.collect(Odometry, ns + '/ground_truth', depth=10000)
     name = ns + '/mecanum_follow'
@@ -125,3 +125,52 @@ def test_bad_paths_are_refused_and_nothing_moves(launch, test_node, namespace):
     assert truth.wait_for(lambda m: abs(m.twist.twist.linear.x) < 1e-3
                           and m.pose.pose.position.x > 0.01, 10.0) is not None
     assert truth.last.pose.pose.position.x < 2.5  # stopped on the way
+
+
+def _speed(m):
+    return math.hypot(m.twist.twist.linear.x, m.twist.twist.linear.y)
+
+
+def test_a_floor_worse_than_believed_fails_with_its_reason_and_stops(launch, test_node,
+                                                                     namespace):
+    # the follower believes mu 0.8, the floor gives 0.1: the figure-eight's schedule slides
+    # the base off the path; beyond max_cross_track_error it fails (ERROR, the reason in the
+    # log and the status) and stops the base, never saying done
+    from mecanum_base.tools.follow_demo import figure_eight
+    procs, diag, truth, name, pub = _start(launch, test_node, namespace,
+                                           sim={'friction_coefficient': 0.1})
+    pub.publish(_path(figure_eight(200)))
+    failed = diagnostics(diag, name, lambda v: v.get('state') in ('failed', 'done'), 30.0)
+    count = len(truth)
+    log = procs[2].output()
+    assert failed is not None, log
+    assert failed['state'] == 'failed' and failed['reason'] == 'cross_track_error', failed
+    assert failed['_level'] == DiagnosticStatus.ERROR
+    assert failed['reason'] in _documented_reasons()
+    assert re.search(r'\[ERROR\].*failed \(cross_track_error\): the base stopped', log), log
+    # stopped: the truth comes to rest (the wheels' command is zero) and stays there
+    assert wait_until(lambda: any(_speed(m) < 1e-3 for m in truth.messages[count:]), 10.0)
+    rest = next(m for m in truth.messages[count:] if _speed(m) < 1e-3)
+    x = rest.pose.pose.position.x
+    assert wait_until(lambda: truth.last.header.stamp.sec > rest.header.stamp.sec + 1, 10.0)
+    assert abs(truth.last.pose.pose.position.x - x) < 1e-3 and _speed(truth.last) < 1e-3
+
+
+def test_a_path_re_sent_at_speed_goes_on_at_speed(launch, test_node, namespace):
+    # a navigation stack re-sends the rest of the path as the base drives: the new path goes
+    # on from the base's velocity, no stop and no slow-down at the re-send
+    procs, diag, truth, name, pub = _start(launch, test_node, namespace)
+    line = [(0.0, 0.0, 0.0), (2.5, 0.0, 0.0)]
+    pub.publish(_path(line))
+    fast = truth.wait_for(lambda m: _speed(m) > 0.5 and m.pose.pose.position.x < 0.8, 20.0)
+    assert fast is not None, procs[2].output()
+    here = truth.last.pose.pose.position.x
+    speed = _speed(truth.last)
+    count = len(truth)
+    pub.publish(_path([(here + 0.02, 0.0, 0.0), (2.5, 0.0, 0.0)]))
+    done = diagnostics(diag, name, lambda v: v.get('state') == 'done', 30.0)
+    log = procs[2].output()
+    assert done is not None, log
+    assert 'going on at' in log, log
+    after = [m for m in truth.messages[count:] if m.pose.pose.position.x < 1.2]
+    assert after and min(_speed(m) for m in after) > 0.8 * speed, (speed, log)
