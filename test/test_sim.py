@@ -336,6 +336,32 @@ def test_as_fast_as_possible_its_physics_process_ends_with_it(launch, test_node,
     assert wait_until(lambda: _ended(physics), 5.0)
 
 
+def test_as_fast_as_possible_a_wall_clock_sender_trips_the_timeout_logged_throttled(
+        launch, test_node, namespace):
+    """
+    Commands at 5 Hz of wall time to a sim as fast as it can: each gap is a timeout.
+
+    Every gap of 0.2 s of wall time is more than command_timeout (0.5 s) of simulated time
+    once the sim runs over 2.5x real time: each trips the failsafe, counted in
+    watchdog_trips, and its INFO line comes at most every TRIP_LOG_PERIOD (2 s) of wall
+    time, with the count.
+    """
+    from mecanum_base.nodes.sim import TRIP_LOG_PERIOD
+    sim = launch('mecanum_sim', namespace=namespace,
+                 params={'publish_clock': True, 'real_time_factor': 0.0})
+    diags = test_node.collect(DiagnosticArray, '/diagnostics', depth=100)
+    pub = _commands(test_node, namespace)
+    start = time.monotonic()
+    _send(pub, [1.0] * 4, 4.0, rate=5.0)
+    wall = time.monotonic() - start
+    node = namespace + '/mecanum_sim'
+    tripped = diagnostics(diags, node, lambda v: v['watchdog_trips'] >= 10, 5.0)
+    assert tripped is not None, sim.output()
+    lines = [line for line in sim.output().splitlines() if 'no wheel_commands for' in line]
+    assert 1 <= len(lines) <= wall / TRIP_LOG_PERIOD + 2, lines  # (+ the one after the last)
+    assert '(watchdog_trips: 1 so far)' in lines[0], lines
+
+
 def test_as_fast_as_possible_each_period_is_the_models_bit_for_bit(launch, test_node, namespace):
     """
     At real_time_factor 0 the physics steps in a process of its own: the feedback is the same.

@@ -46,6 +46,12 @@ def _plain(value):
     return list(value) if isinstance(value, array.array) else value
 
 
+# A command timeout of simulated time can end between every two commands of a sender on the
+# wall clock (as fast as it can, a sim runs tens of times real time): its line at most so
+# often [s of wall time], with the count (/diagnostics `watchdog_trips` counts every one).
+TRIP_LOG_PERIOD = 2.0
+
+
 class _Robot:
     """One base of the node: its topics, its feedback messages as bytes, what it counts."""
 
@@ -55,6 +61,7 @@ class _Robot:
         self.bad = BadInput(node.get_logger(), ('command_length', 'nan_command'))
         self.last_command = None   # sim time of the last good command
         self.watchdog_trips = 0
+        self.trip_logged = -math.inf  # wall time of the last trip logged [s] (time.monotonic)
         self.status_name = node.get_fully_qualified_name() + (': ' + name if name else '')
         node.create_subscription(Float64MultiArray, self.prefix + 'wheel_commands',
                                  self.on_command, 10)
@@ -290,8 +297,11 @@ class MecanumSim(Node):
         self.fleet.stop(robot.index)
         robot.last_command = None
         robot.watchdog_trips += 1
-        if why is not None:
-            self.get_logger().info('%s%s' % (robot.prefix, why))
+        now = time.monotonic()  # logged at most every TRIP_LOG_PERIOD of wall time, per base
+        if why is not None and now - robot.trip_logged >= TRIP_LOG_PERIOD:
+            robot.trip_logged = now
+            self.get_logger().info('%s%s (watchdog_trips: %d so far)' % (
+                robot.prefix, why, robot.watchdog_trips))
 
     def _watch_clock(self):
         """
