@@ -199,3 +199,63 @@ def tf_message():
             pytest.fail(why)
         pytest.skip(why)
     return TFMessage
+
+
+# A driver's fixtures (test/drivers.py has the helpers): test_driver's, test_faults' ------
+
+@pytest.fixture(scope='module')
+def node(rclpy_context):
+    """One test node for the module."""
+    from mecanum_base.tools.harness import TestNode
+    n = TestNode('driver_test')
+    yield n
+    n.close()
+
+
+@pytest.fixture(scope='module')
+def diag(node):
+    """Everything on /diagnostics."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    return node.collect(DiagnosticArray, '/diagnostics', 1000)
+
+
+@pytest.fixture
+def driver(node, namespace, launch):
+    """Start drivers of this test's own, with the given parameters; stopped after it."""
+    from drivers import Driver
+    started = []
+
+    def start(stamped=False, extra_args=(), **params):
+        d = Driver(node, namespace, params, stamped=stamped, start=launch,
+                   extra_args=extra_args)
+        started.append(d)
+        return d
+    yield start
+    for d in started:  # then launch stops them, with no one to wait for
+        d.unsubscribe()
+
+
+@pytest.fixture
+def clocked(node, namespace, driver):
+    """
+    Start a driver on the test's own /clock: (driver, SimClock), the clock at 100 s.
+
+    The driver's stream starts with the first /clock it hears (its timers are of ROS time,
+    0 until then): that first tick says the clock has come.
+    """
+    from drivers import D, NS_PER_S, SimClock
+    from mecanum_base.tools.harness import wait_until
+
+    def start(**params):
+        d = driver(use_sim_time=True, extra_args=['-r', '/clock:=%s/clock' % namespace],
+                   **params)
+        clock = SimClock(node, namespace)
+        assert node.wait_for_subscribers(clock.pub)
+        assert wait_until(lambda: clock.set_to(clock.t_ns) or len(d.wheels) > 0, 10.0), \
+            d.proc.output()
+        # the ticks of the clock's first values: none is due once they are sent
+        n = len(d.wheels)
+        clock.advance(round(NS_PER_S / params.get('command_rate', D['command_rate'])))
+        assert d.wheels.wait_count(n + 1)
+        return d, clock
+    return start

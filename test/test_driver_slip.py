@@ -15,13 +15,13 @@ import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from drivers import D, Driver, KIN, NS_PER_S
 from mecanum_base.tools.harness import diagnostics
 import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Float64
-from test_driver import D, Driver, KIN, NS_PER_S
 
 G = 9.80665
 MU = 0.2

@@ -13,6 +13,7 @@ import signal
 import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
+from drivers import _ns, assert_no_jump, assert_pose, D, KIN, NS_PER_S, PERIOD, play, T0_NS
 from geometry_msgs.msg import Twist
 from mecanum_base.core.clock_watch import WAIT_WARN_NS
 from mecanum_base.core.params import BY_NAME
@@ -22,16 +23,11 @@ import numpy as np
 import pytest
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
-import test_driver
-from test_driver import _ns, assert_no_jump, assert_pose, D, KIN, NS_PER_S, PERIOD, play, \
-    T0_NS
 from test_odometry import closed_form
 from test_sim import _physics_processes
 
-# the same fixtures as test_driver's: a test node, /diagnostics, drivers of the test's own
-# (on the wall clock, or on the test's /clock)
-node, diag, driver = test_driver.node, test_driver.diag, test_driver.driver
-clocked = test_driver.clocked
+# The fixtures node, diag, driver and clocked (a test node, /diagnostics, drivers of the
+# test's own on the wall clock or on the test's /clock) are conftest.py's.
 
 R, MAX_W = D['wheel_radius'], D['max_wheel_speed']
 
