@@ -109,6 +109,18 @@ def test_the_recording_says_what_it_lost():
                             'that came before a run clock had started left out)')
     assert r.custom_data() == {
         'mecanum_base.lost': '10', 'mecanum_base.left_out': '2',
+        'mecanum_base.lost_undiscovered': '0',
         'mecanum_base.lost./a/wheel_states': '10', 'mecanum_base.lost./diagnostics': '0',
         'mecanum_base.left_out./diagnostics': '2'}
     assert 'none lost' in Recording('x.mcap', {'/t': TopicCount(written=1)}).describe()
+
+
+def test_what_was_sent_before_the_recorder_listened_is_told_apart():
+    """A run recorded from after its start: lost, but not on the way (the demo's idle start)."""
+    r = Recording('run.mcap', {'/a/ground_truth': TopicCount(written=90, lost=1579,
+                                                             undiscovered=1577)})
+    assert r.describe() == (
+        'recorded run.mcap (90 messages; lost 1579 (1577 of them sent before the recorder had '
+        'discovered their publisher, 2 on the way): /a/ground_truth 1579; 0 that came before '
+        'a run clock had started left out)')
+    assert r.custom_data()['mecanum_base.lost_undiscovered'] == '1577'

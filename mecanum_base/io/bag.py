@@ -319,6 +319,7 @@ class TopicCount:
     written: int = 0
     lost: int = 0           # sent by its publishers, not received (gaps, before matched)
     left_out: int = 0       # received before the run's clock had started: no time to log
+    undiscovered: int = 0   # of lost: sent before the recorder had discovered the publisher
 
 
 @dataclass
@@ -343,18 +344,27 @@ class Recording:
         """Return the messages left out (before a run's clock had started), all topics."""
         return sum(t.left_out for t in self.topics.values())
 
+    @property
+    def undiscovered(self):
+        """Return the lost messages sent before the recorder had discovered their publisher."""
+        return sum(t.undiscovered for t in self.topics.values())
+
     def describe(self):
         """Word it in one line: 'recorded run.mcap (1234 messages; none lost; ...)'."""
         lost = ', '.join('%s %d' % (name, t.lost)
                          for name, t in sorted(self.topics.items()) if t.lost)
+        early = (' (%d of them sent before the recorder had discovered their publisher, %d '
+                 'on the way)' % (self.undiscovered, self.lost - self.undiscovered)
+                 if self.undiscovered else '')
         return 'recorded %s (%d messages; %s; %d that came before a run clock had started ' \
                'left out)' % (self.path, self.count,
-                              'lost %d: %s' % (self.lost, lost) if lost else 'none lost',
-                              self.left_out)
+                              'lost %d%s: %s' % (self.lost, early, lost) if lost else
+                              'none lost', self.left_out)
 
     def custom_data(self):
         """Return the counts as rosbag2 metadata (custom_data: str -> str)."""
-        out = {'mecanum_base.lost': str(self.lost), 'mecanum_base.left_out': str(self.left_out)}
+        out = {'mecanum_base.lost': str(self.lost), 'mecanum_base.left_out': str(self.left_out),
+               'mecanum_base.lost_undiscovered': str(self.undiscovered)}
         for name, t in self.topics.items():
             out['mecanum_base.lost.%s' % name] = str(t.lost)
             if t.left_out:

@@ -187,6 +187,7 @@ class Recorder:
                     self._node = None
             for topic, seq in self._sequences.items():
                 self.counts[topic].lost = seq.lost + seq.before_match
+                self.counts[topic].undiscovered = seq.before_match
             for topic, gaps in self._stamps.items():
                 self.counts[topic].lost = gaps.lost
             self.recording = Recording(self.path, dict(sorted(self.counts.items())))
