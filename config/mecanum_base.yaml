@@ -46,7 +46,7 @@
     real_time_factor: 1.0  # simulated seconds per wall second with publish_clock; 0 runs as fast as it can
     encoder_ticks_per_rev: 0  # quantize wheel positions to this resolution; 0 is off
     feedback_noise_std: 0.0  # std of Gaussian noise on wheel velocity feedback [rad/s]
-    noise_seed: 0  # seed of the feedback noise
+    noise_seed: 0  # seed of the feedback noise and of the IMU's (a stream each)
     dynamics_model: paper  # paper: eq. 12-17 as written; rigid_body: the bodies under the no-slip constraint with the centripetal terms; roller_contact: per-wheel roller friction, slip
     friction_coefficient: 0.8  # mu: roller-floor friction along each roller axis, at most mu N per wheel (roller_contact)
     rolling_resistance: 0.01  # rolling resistance across each roller, as a fraction of its normal load (rigid_body, roller_contact)
@@ -54,7 +54,16 @@
     actual_wheel_radius_scale: [1.0, 1.0, 1.0, 1.0]  # true radius of each wheel over wheel_radius, wheel order; seen by the sim only
     actual_roller_angle: [45.0]  # the rollers' effective angle at the floor, degrees from the wheel's axle, one for all wheels or four (wheel order); seen by the sim only (rigid_body, roller_contact)
     initial_pose: [0.0, 0.0, 0.0]  # where the base starts on the floor [x, y, yaw] (read at start-up)
+    # The simulated IMU (topic imu, frame imu_link); defaults: TDK ICM-42688-P (docs/simulation.md)
+    imu_rate: 200.0  # readings per second [Hz], a whole number of physics steps each; 0 is off
     imu_pose: [0.0, 0.0, 0.0, 0.0]  # imu_link in base_link: [x, y, z, yaw] [m, rad] (the sim's IMU; the driver's imu_topic)
+    imu_gyro_noise: 4.887e-05  # gyroscope white noise density [rad/s/sqrt(Hz)]
+    imu_gyro_bias: 0.008727  # std of the gyroscope's turn-on bias, per axis [rad/s]
+    imu_gyro_bias_walk: 1.5e-06  # gyroscope bias random walk [rad/s/sqrt(s)]
+    imu_accel_noise: 0.0006865  # accelerometer white noise density [m/s^2/sqrt(Hz)]
+    imu_accel_bias: 0.1961  # std of the accelerometer's turn-on bias, per axis [m/s^2]
+    imu_accel_bias_walk: 2.5e-05  # accelerometer bias random walk [m/s^2/sqrt(s)]
+    imu_orientation: false  # also the orientation (start yaw + gyro integrated); else unknown
     # A fleet: names of bases, each under its own namespace; per-robot values as <name>.<parameter>
     robots: []  # empty: one base, as the node's own (read at start-up)
     # mecanum_follow (also: the geometry, command_rate, max_wheel_speed, the body limits, use_stamped_cmd_vel, mass, inertia_z, center_of_mass)

@@ -124,11 +124,12 @@ rclpy.shutdown()
 @pytest.mark.integration  # the recorder and the publishers are processes
 def test_the_recorder_under_two_busy_processes_counts_exactly_what_it_lost(tmp_path, namespace):
     """
-    Every period's wheel_states and ground_truth of the sim: in the file, or counted lost.
+    Every period's wheel_states and ground_truth of the sim, every imu: in the file, or lost.
 
-    The sim publishes both once a feedback period, stamped with the period's time, so the
-    stamps say which are missing: as many as the file's metadata says were lost (or left
-    out, received before the run's clock). Two busy processes load the machine's two cores.
+    The sim publishes the first two once a feedback period, stamped with the period's time,
+    and imu at imu_rate (its interval's end), so the stamps say which are missing: as many
+    as the file's metadata says were lost (or left out, received before the run's clock).
+    Two busy processes load the machine's two cores.
     """
     path = str(tmp_path / 'load.mcap')
     busy = [subprocess.Popen([sys.executable, '-c', 'while True: pass']) for _ in range(2)]
@@ -152,15 +153,17 @@ def test_the_recorder_under_two_busy_processes_counts_exactly_what_it_lost(tmp_p
     assert summary.statistics.message_count == len(log_times)
     info = yaml.safe_load(meta.metadata['serialized_metadata'])
     custom = info['custom_data']
-    period_ns = round(1e9 / BY_NAME['feedback_rate'].default)
     ns = namespace + '/l'  # the run's namespace: its label's initial
+    period_ns = {ns + '/wheel_states': round(1e9 / BY_NAME['feedback_rate'].default),
+                 ns + '/imu': round(1e9 / BY_NAME['imu_rate'].default)}
+    period_ns[ns + '/ground_truth'] = period_ns[ns + '/wheel_states']
     stamps = {}
-    for topic, _, _, msg in bag.read(path, [ns + '/wheel_states', ns + '/ground_truth']):
+    for topic, _, _, msg in bag.read(path, list(period_ns)):
         stamps.setdefault(topic, []).append(msg.header.stamp.sec * 10**9
                                             + msg.header.stamp.nanosec)
     report = []
-    for topic in (ns + '/wheel_states', ns + '/ground_truth'):
-        periods = [round(t / period_ns) for t in stamps[topic]]
+    for topic in period_ns:
+        periods = [round(t / period_ns[topic]) for t in stamps[topic]]
         assert periods == sorted(set(periods)), topic  # once each, in order
         missing = periods[-1] - len(periods)  # of the periods 1 .. the last one recorded
         lost = int(custom['mecanum_base.lost.' + topic])

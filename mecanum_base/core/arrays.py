@@ -348,7 +348,7 @@ class _Trace(Floats):
 TRACE = _Trace()
 
 
-def compile_steps(step, constants, flags, state, name='steps'):
+def compile_steps(step, constants, flags, state, name='steps', emit=False):
     """
     Trace `step` for one base and compile it with its loop over the steps; return it.
 
@@ -360,13 +360,18 @@ def compile_steps(step, constants, flags, state, name='steps'):
     returns (the steps taken, the state after them): c and s are flat tuples of floats, the
     arrays of `constants` and `state` in their order, each in C order (`flat`). Its
     source is f.source.
+
+    emit: step returns (ok, new, values) instead, and f(n, c, s, out) appends the tuple of
+    values of each step taken to the list `out` (what a step gives besides its state: the
+    displacement of each, which the IMU reads).
     """
     recording = _RECORDING[0] = _Recording()
     try:
         c = {k: _symbols('c%d' % i, np.shape(v)) for i, (k, v) in enumerate(constants.items())}
         c.update(flags)
         s = {k: _symbols('s%d' % i, np.shape(v)) for i, (k, v) in enumerate(state.items())}
-        ok, new = step(TRACE, SimpleNamespace(**c), SimpleNamespace(**s))
+        got = step(TRACE, SimpleNamespace(**c), SimpleNamespace(**s))
+        ok, new = got[:2]
         ok = np.asarray(ok, dtype=object).reshape(-1)
         if ok.size != 1:
             raise ValueError('a step traced for one base gives one ok (shape %s)' % (ok.shape,))
@@ -374,13 +379,18 @@ def compile_steps(step, constants, flags, state, name='steps'):
         s_names = [x.name for k in state for x in s[k].flat]
         n_names = [_name(x) for k in state for x in np.broadcast_to(
             np.asarray(new[k], dtype=object), np.shape(state[k])).flat]
-        lines = ['def %s(n, c, s):' % name,
+        emitted = []
+        if emit:
+            values = ', '.join(_name(np.asarray(v, dtype=object).reshape(-1)[0])
+                               for v in got[2])
+            emitted = ['        out.append((%s,))' % values]
+        lines = ['def %s(n, c, s%s):' % (name, ', out' if emit else ''),
                  '    (%s,) = c' % ', '.join(c_names) if c_names else '    del c',
                  '    (%s,) = s' % ', '.join(s_names),
                  '    done = 0',
                  '    while done < n:'] + recording.lines + [
                  '        if not %s:' % _name(ok[0]),
-                 '            break',
+                 '            break'] + emitted + [
                  '        %s = %s' % (', '.join(s_names), ', '.join(n_names)),
                  '        done += 1',
                  '    return done, (%s,)' % ', '.join(s_names)]

@@ -335,8 +335,8 @@ SCHEMA = (
           frozenset((SIM,)), bounds=(0, 100000000)),
     Param('feedback_noise_std', 0.0, 'std of Gaussian noise on wheel velocity feedback [rad/s]',
           frozenset((SIM,)), bounds=(0.0, 1000.0)),
-    Param('noise_seed', 0, 'seed of the feedback noise', frozenset((SIM,)),
-          bounds=(0, 2 ** 32 - 1)),  # numpy's seeds
+    Param('noise_seed', 0, "seed of the feedback noise and of the IMU's (a stream each)",
+          frozenset((SIM,)), bounds=(0, 2 ** 32 - 1)),  # numpy's seeds
     # Simulated base: the physics beyond the paper (contact.py, docs/simulation.md).
     Param('dynamics_model', 'paper',
           'paper: eq. 12-17 as written; rigid_body: the bodies under the no-slip constraint '
@@ -362,9 +362,32 @@ SCHEMA = (
     Param('initial_pose', [0.0, 0.0, 0.0],
           'where the base starts on the floor: [x, y, yaw] [m, m, rad] in the ground_truth '
           'frame (read at start-up)', frozenset((SIM,)), pose_2d),
+    # Simulated base: its IMU (imu.py; defaults: TDK ICM-42688-P, docs/simulation.md).
+    Param('imu_rate', 200.0,
+          'rate of the imu readings [Hz], a whole number of physics steps each; 0 is off',
+          frozenset((SIM,)), bounds=(0.0, 1.0e5)),
     Param('imu_pose', [0.0, 0.0, 0.0, 0.0],
           'where the IMU (imu_link) sits on the base: [x, y, z, yaw] in base_link [m, rad]',
           BOTH, imu_pose_4),
+    Param('imu_gyro_noise', 4.887e-05, "the gyroscope's white noise density [rad/s/sqrt(Hz)]",
+          frozenset((SIM,)), bounds=(0.0, 1.0)),
+    Param('imu_gyro_bias', 8.727e-03,
+          "standard deviation of the gyroscope's turn-on bias, each axis its own [rad/s]",
+          frozenset((SIM,)), bounds=(0.0, 10.0)),
+    Param('imu_gyro_bias_walk', 1.5e-06, "the gyroscope bias's random walk [rad/s/sqrt(s)]",
+          frozenset((SIM,)), bounds=(0.0, 1.0)),
+    Param('imu_accel_noise', 6.865e-04,
+          "the accelerometer's white noise density [m/s^2/sqrt(Hz)]",
+          frozenset((SIM,)), bounds=(0.0, 100.0)),
+    Param('imu_accel_bias', 0.1961,
+          "standard deviation of the accelerometer's turn-on bias, each axis its own [m/s^2]",
+          frozenset((SIM,)), bounds=(0.0, 100.0)),
+    Param('imu_accel_bias_walk', 2.5e-05,
+          "the accelerometer bias's random walk [m/s^2/sqrt(s)]",
+          frozenset((SIM,)), bounds=(0.0, 100.0)),
+    Param('imu_orientation', False,
+          "the imu's orientation too: its start yaw plus its gyro integrated; else unknown "
+          '(orientation_covariance[0] = -1)', frozenset((SIM,))),
     # Simulated base: a fleet in one process (fleet.py).
     Param('robots', [],
           'names of the bases of a fleet, each under its own namespace (robot1/wheel_states); '

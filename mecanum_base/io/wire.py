@@ -185,3 +185,61 @@ def _covariance(values):
     if len(values) != 36:
         raise ValueError('a covariance of %d values, not 36' % len(values))
     return values
+
+
+_NO_ORIENTATION = (-1.0,) + (0.0,) * 8  # REP 145: orientation_covariance[0] = -1, none given
+
+
+class ImuWire:
+    """
+    sensor_msgs/Imu: header, orientation, angular_velocity, linear_acceleration.
+
+    Each of the three with its covariance (row-major 3x3). The frame id and the two rates'
+    covariances are fixed when it is made; so is whether an orientation is given (else its
+    covariance is -1, 0, ...: REP 145's "no estimate"). An orientation is a yaw about z
+    (roll and pitch zero, of variance `tilt_variance`), its variance refilled with each
+    message.
+    """
+
+    def __init__(self, frame_id, angular_velocity_covariance, linear_acceleration_covariance,
+                 orientation=False, tilt_variance=0.0):
+        self.frame_id = frame_id
+        self.key = (frame_id, tuple(angular_velocity_covariance),
+                    tuple(linear_acceleration_covariance), orientation, tilt_variance)
+        cdr = CdrBuffer()
+        self._stamp = cdr.stamp()
+        cdr.string(frame_id)
+        self._orientation = cdr.doubles([0.0, 0.0, 0.0, 1.0])  # x y z w
+        self._orientation_covariance = cdr.doubles(
+            [tilt_variance, 0.0, 0.0, 0.0, tilt_variance, 0.0, 0.0, 0.0, 0.0]
+            if orientation else _NO_ORIENTATION)
+        self._angular = cdr.doubles([0.0] * 3)
+        cdr.doubles(_covariance9(angular_velocity_covariance))
+        self._linear = cdr.doubles([0.0] * 3)
+        cdr.doubles(_covariance9(linear_acceleration_covariance))
+        self.orientation = orientation
+        self._data = cdr.data
+
+    _VECTOR = struct.Struct('<3d')
+    _YAW = struct.Struct('<16xdd')  # orientation x, y zero; z, w
+    _DOUBLE = struct.Struct('<d')
+
+    def message(self, ns, angular_velocity, linear_acceleration, yaw=0.0, yaw_variance=0.0):
+        """Return the Imu at integer nanoseconds: the rates, and the yaw if one is given."""
+        data = self._data
+        _stamp_into(data, self._stamp, ns)
+        self._VECTOR.pack_into(data, self._angular, *angular_velocity)
+        self._VECTOR.pack_into(data, self._linear, *linear_acceleration)
+        if self.orientation:
+            self._YAW.pack_into(data, self._orientation, math.sin(0.5 * yaw),
+                                math.cos(0.5 * yaw))
+            self._DOUBLE.pack_into(data, self._orientation_covariance + 64, yaw_variance)
+        return bytes(data)
+
+
+def _covariance9(values):
+    """Return a 3x3 covariance as 9 floats, row-major."""
+    values = [float(v) for v in values]
+    if len(values) != 9:
+        raise ValueError('a covariance of %d values, not 9' % len(values))
+    return values

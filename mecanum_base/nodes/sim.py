@@ -2,7 +2,7 @@
 mecanum_sim: wheel speed commands -> ESCs + a dynamic model -> wheel feedback; one base or a fleet.
 
 One base (robots empty): its topics are the node's own (wheel_commands, wheel_states,
-ground_truth). A fleet (robots: [robot1, robot2, ...]): each base's topics under its name
+ground_truth, imu). A fleet (robots: [robot1, robot2, ...]): each base's topics under its name
 (robot1/wheel_states), its frames with the prefix robot1/, its values `robot1.<parameter>`
 where given (else the shared ones), its own status on /diagnostics; all stepped together
 on one clock (fleet.Fleet), one /clock. As fast as it can (real_time_factor 0), the fleet
@@ -16,12 +16,14 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from mecanum_base.core.clock_watch import ClockWatch
-from mecanum_base.core.frames import frame_ids
+from mecanum_base.core.frames import frame_ids, with_prefix
 from mecanum_base.core.params import SIM
 from mecanum_base.core.stamps import set_stamp
-from mecanum_base.io.wire import ClockWire, JointStateWire, OdometryWire
+from mecanum_base.io.wire import ClockWire, ImuWire, JointStateWire, OdometryWire
+from mecanum_base.physics.contact import GRAVITY
 from mecanum_base.physics.fleet import Fleet, PER_ROBOT, SHARED
 from mecanum_base.physics.fleet_process import FleetProcess, WorkerError
+from mecanum_base.physics.imu import covariances
 from mecanum_base.ros.parameters import declare_schema
 from mecanum_base.ros.reporting import BadInput, diagnostic_status, sole_publisher, started
 from mecanum_base.ros.runtime import main_for
@@ -30,7 +32,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 
 _CHUNK = 0.02  # longest a tick computes before the executor gets to run [wall s]
@@ -67,9 +69,10 @@ class _Robot:
                                  self.on_command, 10)
         self.states_pub = node.create_publisher(JointState, self.prefix + 'wheel_states', 10)
         self.truth_pub = node.create_publisher(Odometry, self.prefix + 'ground_truth', 10)
+        self.imu_pub = node.create_publisher(Imu, self.prefix + 'imu', 10)
         # Serialized once and refilled every period (wire): a message converted and
         # serialized by rclpy costs more than the physics of the period.
-        self.states_wire = self.truth_wire = None
+        self.states_wire = self.truth_wire = self.imu_wire = None
         self.node = node
         self.diag_mark = None
         self.slip_mark = None
@@ -84,6 +87,11 @@ class _Robot:
         if self.truth_wire is None or \
                 (self.truth_wire.frame_id, self.truth_wire.child_frame_id) != frames:
             self.truth_wire = OdometryWire(*frames)
+        gyro, accel = covariances(p, 1.0 / p['physics_rate'])
+        imu = (with_prefix(p['tf_frame_prefix'], 'imu_link'), tuple(gyro), tuple(accel),
+               p['imu_orientation'], accel[0] / GRAVITY ** 2)
+        if self.imu_wire is None or self.imu_wire.key != imu:
+            self.imu_wire = ImuWire(*imu)
 
     def on_command(self, msg):
         """Take one wheel_commands: four finite speeds, or a count of bad input."""
@@ -112,6 +120,9 @@ class MecanumSim(Node):
         self.pace_clock = Clock(clock_type=ClockType.STEADY_TIME) if self.own_time \
             else self.get_clock()
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        # what a tick left due (its chunk of wall time spent), taken on the wall clock
+        self._catch_up = self.create_timer(0.001, self._tick, clock=self.steady)
+        self._catch_up.cancel()
         self.clock_wire = ClockWire()
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', 10) if self.own_time \
             else None
@@ -257,6 +268,7 @@ class MecanumSim(Node):
         if self.ended.done():
             return
         self.timer.cancel()
+        self._catch_up.cancel()
         lines = str(error).splitlines()
         for line in lines[1:]:  # the worker's own traceback, if it failed (not killed)
             self.get_logger().error(line)
@@ -283,6 +295,12 @@ class MecanumSim(Node):
             self._watchdog()
             fleet.advance()
             self._publish_feedback()
+        # Periods still due after a chunk: the rest soon, on the wall. A clock that then
+        # stands still (the last /clock of a run) fires the tick no more.
+        if not as_fast_as_possible and fleet.time + period <= target + 1e-9:
+            self._catch_up.reset()
+        else:
+            self._catch_up.cancel()
 
     def _watchdog(self):
         now = self.fleet.time
@@ -328,17 +346,36 @@ class MecanumSim(Node):
             self.get_logger().info('the clock moves again')
             self.clock_stopped = False
 
-    def _stamp_ns(self):
-        """Return the simulated time as a stamp [ns]: /clock's when owning it, else the node's."""
+    def _stamp_ns(self, t=None):
+        """
+        Return a simulated time as a stamp [ns]: /clock's when owning it, else the node's.
+
+        t: the simulated time [s] (default: the fleet's now).
+        """
+        t = self.fleet.time if t is None else t
         if self.own_time:
-            return round(self.fleet.time * 1e9)
-        return self._anchor_ns + round((self.fleet.time - self._anchor_sim) * 1e9)
+            return round(t * 1e9)
+        return self._anchor_ns + round((t - self._anchor_sim) * 1e9)
 
     def _publish_feedback(self):
-        """Publish the period's feedback, every message as its bytes (wire), one stamp."""
+        """
+        Publish the period's feedback, every message as its bytes (wire), one stamp.
+
+        First the IMU readings of the period, each at the end of its interval.
+        """
         fleet, ns = self.fleet, self._stamp_ns()
         if self.clock_pub is not None:
             self.clock_pub.publish(self.clock_wire.message(ns))
+        readings = fleet.take_imu()
+        if len(readings):
+            robots = self.robots
+            for i, t, gyro, accel, yaw, var in zip(
+                    readings.robot.tolist(), readings.time.tolist(),
+                    readings.angular_velocity.tolist(),
+                    readings.linear_acceleration.tolist(), readings.yaw.tolist(),
+                    readings.yaw_variance.tolist()):
+                r = robots[i]
+                r.imu_pub.publish(r.imu_wire.message(self._stamp_ns(t), gyro, accel, yaw, var))
         positions, velocities, efforts = (a.tolist() for a in fleet.feedback())
         poses, twists = fleet.poses().tolist(), fleet.twists().tolist()
         for r in self.robots:

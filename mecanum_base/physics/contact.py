@@ -455,24 +455,33 @@ KERNEL_STATE = FAST_STATE + (('P', 3), ('SW', 4))
 _KERNELS = {}
 
 
-def _with_pose(law):
-    """Return the law's step for one base's kernel, with the pose and wheel angles in it."""
+def _with_pose(law, emit=False):
+    """
+    Return the law's step for one base's kernel, with the pose and wheel angles in it.
+
+    emit: it gives each step's displacement too (the IMU's record of the motion).
+    """
     def step(xp, c, s):
         ok, new, move = law(xp, c, s)
         x, y, yaw = pose_step(s.P[0], s.P[1], s.P[2], *move, xp=xp)
         new.update(P=xp.stack([x, y, yaw]), SW=s.SW + new['W'], S=s.S, o=s.o)
-        return ok, new
+        return (ok, new, move) if emit else (ok, new)
     return step
 
 
-def kernel(mode, fast_path):
-    """Return the law of `mode` for one base with these flags, written out (core.arrays)."""
+def kernel(mode, fast_path, emit=False):
+    """
+    Return the law of `mode` for one base with these flags, written out (core.arrays).
+
+    emit: the kernel takes a list too, f(n, c, s, moves), and appends each step's
+    displacement (ux, uy, theta) of base_link to it (SimulatedBase.moves).
+    """
     flags = fast_path.flags()
-    key = (mode,) + tuple(sorted(flags.items()))
+    key = (mode, emit) + tuple(sorted(flags.items()))
     if key not in _KERNELS:
         _KERNELS[key] = compile_steps(
-            _with_pose(FAST_STEPS[mode]), fast_path.values(), flags,
-            {name: np.zeros((size, 1)) for name, size in KERNEL_STATE}, name=mode)
+            _with_pose(FAST_STEPS[mode], emit), fast_path.values(), flags,
+            {name: np.zeros((size, 1)) for name, size in KERNEL_STATE}, name=mode, emit=emit)
     return _KERNELS[key]
 
 
@@ -691,12 +700,17 @@ class FloorContact(Body):
         if self.mode is None:
             return 0
         fast = self.constants(base.esc_gains)
-        steps = self._kernels.get(self.mode)
+        moves = base.moves
+        key = (self.mode, moves is not None)
+        steps = self._kernels.get(key)
         if steps is None:
-            steps = self._kernels[self.mode] = kernel(self.mode, fast)
+            steps = self._kernels[key] = kernel(self.mode, fast, moves is not None)
         pose = base.pose
-        done, s = steps(n, self._fast_values, self.fast_state(base) + [
-            pose.x, pose.y, pose.yaw, 0.0, 0.0, 0.0, 0.0])
+        state = self.fast_state(base) + [pose.x, pose.y, pose.yaw, 0.0, 0.0, 0.0, 0.0]
+        if moves is None:
+            done, s = steps(n, self._fast_values, state)
+        else:
+            done, s = steps(n, self._fast_values, state, moves)
         if done:
             s = np.array(s)
             self.take(base, done, s[0:7], s[7:9], s[9:13], s[13:17], s[25:28].tolist(),
@@ -711,7 +725,7 @@ class FloorContact(Body):
         """Return the FastPath of this body with the base's ESC gains (kept while they are)."""
         if self._fast_key is not esc_gains:
             self._fast_key, self._fast = esc_gains, self.fast_path(*esc_gains)
-            self._kernels = {}    # by mode (the flags do not change with the gains)
+            self._kernels = {}    # by mode, recording or not (the flags stay with the gains)
             self._fast_values = tuple(np.concatenate(
                 [np.ravel(v) for v in self._fast.values().values()]).tolist())
         return self._fast

@@ -30,6 +30,7 @@ from collections import namedtuple
 from mecanum_base.core.arrays import ARRAYS
 from mecanum_base.core.odometry import pose_steps
 from mecanum_base.physics.contact import FAST_STATE, FAST_STEPS, FastPath
+from mecanum_base.physics.imu import Imu, Readings
 from mecanum_base.physics.simulated_base import NAMES, SimulatedBase
 import numpy as np
 
@@ -37,6 +38,8 @@ SHARED = ('physics_rate', 'feedback_rate')
 # Fewer bases in a mode than this step on their own: an array operation costs about as
 # much as a scalar one up to some ten elements, and a batched step has some 70 of them.
 MIN_BATCH = 8
+IMU_BATCH = 16  # feedback periods whose steps the IMUs take at once, at the most (cheaper)
+IMU_KEPT = 64   # batches of readings kept for take_imu, at the most
 PER_ROBOT = tuple(n for n in NAMES if n not in SHARED)  # a base's own values, if given
 
 Feedback = namedtuple('Feedback', 'positions velocities efforts')
@@ -52,8 +55,8 @@ class FleetInterface(abc.ABC):
     Fleet steps its bases in this process; fleet_process.FleetProcess in a worker process,
     a few periods ahead (`separate`). The node uses only what is here: the bases by index
     (set_setpoint, stop, configure), the clock (time, h, period_steps, advance) and each
-    period's outputs (feedback, poses, twists, counts, take_slip_peaks), arrays with the
-    robot axis first; queued and close where the stepping is elsewhere.
+    period's outputs (feedback, poses, twists, counts, take_slip_peaks, take_imu), arrays
+    with the robot axis first; queued and close where the stepping is elsewhere.
     """
 
     separate = False   # whether the bases step in a process of their own
@@ -113,6 +116,10 @@ class FleetInterface(abc.ABC):
     def take_slip_peaks(self):
         """Return each contact's largest |slip speed| since the last call [m/s], (N, 4)."""
 
+    @abc.abstractmethod
+    def take_imu(self):
+        """Return the IMU readings of every base since the last call (imu.Readings)."""
+
     def queued(self):
         """Return how many periods were stepped ahead and are not taken yet."""
         return 0
@@ -136,6 +143,13 @@ class Fleet(FleetInterface):
         self.bases = [SimulatedBase(**p) for p in robots]
         self._check_shared()
         self._table, self._table_key = None, ()
+        # the IMUs: while any is on, each base records its steps' displacements, and the
+        # IMUs take them in batches
+        self.imu = Imu(self.h)
+        for base in self.bases:
+            self.imu.add(base.p, base.twist, base.pose.yaw)
+        self._imu_time, self._imu_periods, self._imu_readings = self.time, 0, []
+        self._imu_record()
 
     def __len__(self):
         """Return the number of bases."""
@@ -160,7 +174,10 @@ class Fleet(FleetInterface):
         base = self.bases[i]
         changed = {n: v for n, v in params.items() if not _same(base.p.get(n), v)}
         if changed:
+            self._imu_take()  # the steps so far, as configured then
             base.configure(**changed)
+            self.imu.configure(i, base.p, base.h)
+            self._imu_record()
         return sorted(changed)
 
     def configure_all(self, **params):
@@ -201,9 +218,15 @@ class Fleet(FleetInterface):
         One base: its own advance. More: the floor models in each fast mode step together
         as arrays (`_Batch`) when at least min_batch are; every other base on its own.
         """
+        self._imu_periods += 1
         if len(self.bases) == 1:
             self.bases[0].advance()
-            return
+        else:
+            self._advance_all()
+        if self._imu_periods >= IMU_BATCH:
+            self._imu_take()
+
+    def _advance_all(self):
         table, columns = self._fast_table()
         batches = {mode: ([], []) for mode in FAST_STEPS}
         for base, column in zip(self.bases, columns):
@@ -219,6 +242,40 @@ class Fleet(FleetInterface):
             else:
                 for base in members:
                     base.advance()
+
+    def take_imu(self):
+        """
+        Return the IMU readings since the last call (imu.Readings, in time order).
+
+        The IMUs take the steps in batches (of IMU_BATCH periods at most, and when asked);
+        the readings of the last IMU_KEPT batches wait here to be taken.
+        """
+        self._imu_take()
+        readings, self._imu_readings = Readings.join(self._imu_readings), []
+        return readings
+
+    def _imu_record(self):
+        """Record the steps' displacements while any IMU is on; from the motion of now on."""
+        on = self.imu.on()
+        if on and self.bases[0].moves is None:
+            self.imu.hold(np.array([b.twist for b in self.bases]).T)
+            self._imu_time = self.time
+        for base in self.bases:
+            base.moves = [] if on else None
+
+    def _imu_take(self):
+        """Hand the IMUs the steps the bases took since the last time."""
+        self._imu_periods = 0
+        if not self.bases[0].moves:
+            return
+        moves = np.array([b.moves for b in self.bases])            # (N, steps, 3)
+        for base in self.bases:
+            base.moves = []
+        readings = self.imu.take(self._imu_time, moves.transpose(1, 2, 0))
+        self._imu_time = self.time
+        if len(readings):
+            self._imu_readings.append(readings)
+            del self._imu_readings[:-IMU_KEPT]
 
     def _fast_table(self):
         """
@@ -363,10 +420,13 @@ class _Batch:
         """Hand the state after the steps taken back to bases[j] for j in columns."""
         s = self.s
         rows = np.vstack([s['V'], s['W'], s['A'], s['Z'], s['U'], self.SW]).T.copy()
+        steps = np.array(self.moves) if self.moves else None          # (steps, 3, B)
         for k, j in enumerate(columns):
-            row = rows[j]
-            self.bases[j].body.take(self.bases[j], self.done, row[:7], row[7:9], row[9:13],
-                                    row[13:17], poses[:, k].tolist(), row[17:])
+            row, base = rows[j], self.bases[j]
+            base.body.take(base, self.done, row[:7], row[7:9], row[9:13], row[13:17],
+                           poses[:, k].tolist(), row[17:])
+            if base.moves is not None and steps is not None:
+                base.moves.extend(map(tuple, steps[:, :, j].tolist()))
 
 
 def _same(a, b):

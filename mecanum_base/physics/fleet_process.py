@@ -31,6 +31,7 @@ import signal
 import traceback
 
 from mecanum_base.physics.fleet import Counts, Feedback, FleetInterface
+from mecanum_base.physics.imu import Readings
 import numpy as np
 
 _ROWS, _FLEET, _ERROR = b'R', b'F', b'E'  # what the worker sends, its first byte
@@ -56,10 +57,15 @@ def period_row(fleet):
 
 
 def counts_row(fleet):
-    """Return the counts and slip peaks (taken: reset) of every base as one float64 row."""
+    """
+    Return the counts and slip peaks (taken: reset) of every base as one float64 row.
+
+    Then the IMU readings since the last (taken), Readings.rows() flattened.
+    """
     c = fleet.counts()
     return np.concatenate((c.saturated_steps, c.slip_steps.ravel(),
-                           fleet.take_slip_peaks().ravel(), [fleet.h, fleet.period_steps]))
+                           fleet.take_slip_peaks().ravel(), [fleet.h, fleet.period_steps],
+                           fleet.take_imu().rows().ravel()))
 
 
 def _serve(conn, fleet, batch, ahead):
@@ -129,6 +135,10 @@ class FleetProcess(FleetInterface):
         # the period taken (none before the first advance: fleet.feedback() here would draw
         # its noise, which the worker's first period draws)
         self._feedback = self._poses = self._twists = None
+        self._imu_rows = np.zeros((0, Readings.FIELDS))  # the IMU readings of the batch
+        self._imu_times = np.zeros(0)  # their times
+        self._imu_next = 0           # the first of them not yet taken
+        self._imu_taken = []         # those of the periods taken, for take_imu
         self._rows = None    # the batch being taken, (batch, row)
         self._k = batch      # the next row of it
         self._queue = []     # batches received, not yet taken
@@ -193,6 +203,11 @@ class FleetProcess(FleetInterface):
                                     for j in range(3)))
         self._poses = row[1 + 12 * n:1 + 15 * n].reshape(n, 3)
         self._twists = row[1 + 15 * n:1 + 18 * n].reshape(n, 3)
+        # the batch's IMU readings up to this period's end (within half a step: rounding)
+        until = int(np.searchsorted(self._imu_times, self._time + 0.5 * self._h, 'right'))
+        if until > self._imu_next:
+            self._imu_taken.append(Readings.from_rows(self._imu_rows[self._imu_next:until]))
+            self._imu_next = until
 
     def queued(self):
         """Return how many periods have come from the worker and are not taken yet."""
@@ -209,6 +224,11 @@ class FleetProcess(FleetInterface):
     def twists(self):
         """Return the taken period's true twists, (N, 3), as Fleet.twists."""
         return self._twists
+
+    def take_imu(self):
+        """Return the IMU readings of the periods taken since the last call, as Fleet.take_imu."""
+        taken, self._imu_taken = self._imu_taken, []
+        return Readings.join(taken)
 
     def counts(self):
         """Return the counts as of the last batch received, as Fleet.counts."""
@@ -286,4 +306,6 @@ class FleetProcess(FleetInterface):
         self._slip = tail[n:5 * n].reshape(n, 4).astype(int)
         np.maximum(self._peaks, tail[5 * n:9 * n].reshape(n, 4), out=self._peaks)
         self._h, self._period_steps = float(tail[9 * n]), int(tail[9 * n + 1])
+        self._imu_rows = tail[9 * n + 2:].reshape(-1, Readings.FIELDS)
+        self._imu_times, self._imu_next = self._imu_rows[:, 1], 0
         self._k = 0

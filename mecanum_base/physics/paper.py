@@ -205,8 +205,11 @@ class Paper(Body):
         if np.max(np.abs(u)) > tmax:
             return 0
         q = np.vstack([base.q, y[:4 * n].reshape(n, 4)])
-        for ux, uy, theta in (np.diff(q, axis=0) @ self.fk_true.T).tolist():
+        moves = (np.diff(q, axis=0) @ self.fk_true.T).tolist()
+        for ux, uy, theta in moves:
             base.pose.integrate(ux, uy, theta)
+        if base.moves is not None:
+            base.moves.extend(moves)
         self._last, self.qd = (self.qd, n), y[4 * n:4 * n + 4]
         base.q, base.z, base.u = q[-1].copy(), y[4 * n + 4:4 * n + 8], u[-1]
         base.steps += n

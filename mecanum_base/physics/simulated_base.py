@@ -55,6 +55,7 @@ class SimulatedBase:
         self.h = 0.0                  # physics step [s], set by configure
         self.p = {}
         self._rng = None
+        self.moves = None             # a list: each step's displacement appended (the IMU's)
         self.configure(**params)
         self.pose.reset(*self.p['initial_pose'])  # where it starts on the floor
 
@@ -111,6 +112,8 @@ class SimulatedBase:
         self.saturated_steps += clipped
         self.q, displacement = self.body.move(self.q, u)
         self.pose.integrate(*displacement)
+        if self.moves is not None:
+            self.moves.append(displacement)
         sliding = self.body.sliding
         if sliding.any():
             self.slip_steps += sliding

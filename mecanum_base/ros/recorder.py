@@ -278,17 +278,17 @@ def run_topics():
     """
     List the topics of a run of the driver on the sim, [(name, message class)].
 
-    cmd_vel, wheel_commands, wheel_states, odom, ground_truth (relative: the namespace
-    moves them), /diagnostics, and /tf where tf2_msgs is installed.
+    cmd_vel, wheel_commands, wheel_states, odom, ground_truth, imu (relative: the
+    namespace moves them), /diagnostics, and /tf where tf2_msgs is installed.
     """
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import Twist
     from nav_msgs.msg import Odometry
-    from sensor_msgs.msg import JointState
+    from sensor_msgs.msg import Imu, JointState
     from std_msgs.msg import Float64MultiArray
     found = [('cmd_vel', Twist), ('wheel_commands', Float64MultiArray),
              ('wheel_states', JointState), ('odom', Odometry), ('ground_truth', Odometry),
-             ('/diagnostics', DiagnosticArray)]
+             ('imu', Imu), ('/diagnostics', DiagnosticArray)]
     try:
         from tf2_msgs.msg import TFMessage
         found.append(('/tf', TFMessage))
