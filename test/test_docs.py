@@ -326,6 +326,38 @@ def _graph(node, name, ns):
             relative(node.get_service_names_and_types_by_node(name, ns)))
 
 
+def _settled_graphs(node, named, timeout=20.0, steady=1.0):
+    """
+    Return every node's _graph once all are discovered: {(name, namespace): graph}.
+
+    Discovered: each has its parameter services and its /diagnostics publisher, and no
+    graph has changed for `steady` seconds (Fast DDS reports a new process's endpoints one
+    by one, sometimes seconds apart).
+    """
+    def now():
+        return {key: _graph(node, *key) for key in named}
+
+    def has_all(pub, srv):
+        return '/diagnostics' in pub and _PARAMETER_SERVICES <= {
+            s.rsplit('/', 1)[-1] for s in srv}
+
+    def complete(graphs):
+        return all(has_all(pub, srv) for pub, _, srv in graphs.values())
+
+    deadline = time.monotonic() + timeout
+    last, since = now(), time.monotonic()
+    while time.monotonic() < deadline:
+        time.sleep(0.1)
+        graphs = now()
+        if graphs != last:
+            last, since = graphs, time.monotonic()
+        elif complete(graphs) and time.monotonic() - since >= steady:
+            break
+    assert complete(last), 'not discovered: %s' % sorted(
+        key for key, (pub, _, srv) in last.items() if not has_all(pub, srv))
+    return last
+
+
 # The tests of the running nodes share one run of them: one worker takes them all.
 ON_THE_RUNNING_NODES = pytest.mark.xdist_group('test_docs_running')
 
@@ -360,10 +392,10 @@ def running(rclpy_context):
             return all('%s/%s%s' % (w, n, suffix) in statuses for _, n, w, _ in runs)
         assert wait_until(seen, 30.0), (sorted(statuses), [p.output() for *_, p in runs])
         wait_until(lambda: seen(': topics'), 5.0)  # a node without graph checks has none
-        time.sleep(2.0)  # the graph's endpoints of the new processes, all discovered
+        graphs = _settled_graphs(test_node.node, [(name, where) for _, name, where, _ in runs])
         out = {}
         for word, name, where, proc in runs:
-            pub, sub, srv = _graph(test_node.node, name, where)
+            pub, sub, srv = graphs[name, where]
             got = out.setdefault(word, {'pub': {}, 'sub': {}, 'srv': {},
                                         'keys': {'node': set(), 'topics': set()}})
             for kind, found in (('pub', pub), ('sub', sub), ('srv', srv)):
