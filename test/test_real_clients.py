@@ -231,9 +231,11 @@ def test_a_second_clock_is_reported_by_the_sim(launch, test_node, namespace):
 def test_every_status_of_the_sim_is_on_its_simulated_time(launch, test_node, namespace):
     """The sim's `topics` status is stamped as its bases' are: simulated time, not the wall."""
     diag = test_node.collect(DiagnosticArray, '/diagnostics', 1000)
-    launch('mecanum_sim', namespace=namespace, params={'publish_clock': True})
+    # its /clock in the test's namespace: not a late message of another test's sim
+    clock = test_node.collect(Clock, namespace + '/clock', 10)
+    launch('mecanum_sim', namespace=namespace, params={'publish_clock': True},
+           extra_args=['-r', '/clock:=%s/clock' % namespace])
     name = namespace + '/mecanum_sim'
-    clock = test_node.collect(Clock, '/clock', 10)
 
     def stamp(status_name):
         found = diag.wait_for(lambda m: any(s.name == status_name for s in m.status),
