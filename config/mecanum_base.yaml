@@ -49,6 +49,7 @@
     noise_seed: 0  # seed of the feedback noise and of the IMU's (a stream each)
     dynamics_model: paper  # paper: eq. 12-17 as written; rigid_body: the bodies under the no-slip constraint with the centripetal terms; roller_contact: per-wheel roller friction, slip
     friction_coefficient: 0.8  # mu: roller-floor friction along each roller axis, at most mu N per wheel (roller_contact)
+    floor_patches: []  # rectangles of another mu in the world (odom) frame, [x0, y0, x1, y1, mu, ...]: each wheel takes the mu under it, else friction_coefficient (roller_contact)
     rolling_resistance: 0.01  # rolling resistance across each roller, as a fraction of its normal load (rigid_body, roller_contact)
     center_of_mass: [0.0, 0.0, 0.1]  # centre of mass [x, y in base_link, z height above the floor] [m] (rigid_body, roller_contact; the follower's and the driver's traction)
     actual_wheel_radius_scale: [1.0, 1.0, 1.0, 1.0]  # true radius of each wheel over wheel_radius, wheel order; seen by the sim only

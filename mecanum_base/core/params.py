@@ -102,6 +102,27 @@ def pose_2d(v):
     return None
 
 
+def floor_rectangles(v):
+    """Reason v (floor_patches: [x0, y0, x1, y1, mu, ...]) is refused, or None."""
+    values = list(v)
+    if len(values) % 5:
+        return ('must be rectangles of 5 numbers each, [x0, y0, x1, y1, mu, ...], not %d '
+                'numbers' % len(values))
+    for k in range(0, len(values), 5):
+        patch = values[k:k + 5]
+        which = 'patch %d %r' % (k // 5 + 1, patch)
+        if not all(_finite(x) for x in patch):
+            return '%s: every number must be finite' % which
+        x0, y0, x1, y1, mu = patch
+        if not (x0 < x1 and y0 < y1):
+            return '%s: needs x0 < x1 and y0 < y1 (a rectangle of some area)' % which
+        if max(abs(x0), abs(y0), abs(x1), abs(y1)) > 1.0e6:
+            return '%s: corners at most 1e6 m from the origin' % which
+        if not 0.01 <= mu <= 10.0:  # friction_coefficient's bounds
+            return '%s: mu must be from 0.01 to 10 (as friction_coefficient)' % which
+    return None
+
+
 def robot_names(v):
     """Reason v is refused, or None: distinct names that can each be a ROS namespace."""
     names = list(v)
@@ -345,6 +366,10 @@ SCHEMA = (
     Param('friction_coefficient', 0.8,
           'mu: roller-floor friction along each roller axis, at most mu N per wheel '
           '(roller_contact)', frozenset((SIM,)), bounds=(0.01, 10.0)),
+    Param('floor_patches', [],
+          'rectangles of another mu in the world (odom) frame, [x0, y0, x1, y1, mu, ...]: '
+          "each wheel's contact takes the mu under it, else friction_coefficient "
+          '(roller_contact)', frozenset((SIM,)), floor_rectangles),
     Param('rolling_resistance', 0.01,
           'rolling resistance across each roller, as a fraction of its normal load '
           '(rigid_body, roller_contact)', frozenset((SIM,)), bounds=(0.0, 1.0)),

@@ -523,6 +523,7 @@ class FloorContact(Body):
         self.mass, self.wheel_inertia = m, iw
         d_m = self.viscous_friction = float(viscous_friction)
         self.mu = float(friction_coefficient)
+        self.mu_wheels = np.full(4, self.mu)    # the mu under each wheel (floor patches)
         self.c_rr = float(rolling_resistance)
         cx, cy, hc = (float(v) for v in center_of_mass)
         self.com = (cx, cy, hc)
@@ -566,7 +567,8 @@ class FloorContact(Body):
             arm=d[:, 1], track=2.0 * b, d=d_m, iw=iw, m=m, neg_crr=-self.c_rr,
             cap_h=np.full(4, self.mu * self.h if self.bounded else 0.0),
             no_cap=0.0 if self.bounded else math.inf,
-            cap_s=self.mu * self.h if self.bounded else math.inf, cap_t=self.c_rr * self.h,
+            cap_s=np.full(4, self.mu * self.h if self.bounded else math.inf),
+            cap_t=self.c_rr * self.h,
             rolling_floor=0.0 if self.c_rr else -math.inf, com_arm=np.array([cy, -cx, 0.0]),
             pair_sign=np.array([1.0, -1.0]),
             transfer=hc != 0.0 or not np.all(self.n0 > 0.0), resists=self.c_rr > 0.0,
@@ -580,6 +582,21 @@ class FloorContact(Body):
         self._pattern = np.zeros(len(self.A))
         self.mode, self.rolling_sign = 'fixed', np.zeros(4)
         self._load_constants = self.fast_path(0.0, 0.0, 0.0)
+        self._fast_key = self._fast = None
+        self._kernels = {}
+
+    def set_friction(self, mu_wheels):
+        """
+        Take the mu under each wheel (physics.floor): the friction bound of the next steps.
+
+        Only a model whose friction bounds the rollers (roller_contact) feels it; its fast
+        constants are made again when a wheel's mu changes.
+        """
+        mu = np.asarray(mu_wheels, dtype=float)
+        if not self.bounded or np.array_equal(mu, self.mu_wheels):
+            return
+        self.mu_wheels = mu.copy()
+        self._constants.update(cap_h=mu * self.h, cap_s=mu * self.h)
         self._fast_key = self._fast = None
         self._kernels = {}
 
@@ -766,7 +783,7 @@ class FloorContact(Body):
         n = len(self._pattern)
         cap = np.full(n, math.inf)
         if self.bounded:
-            cap[:4] = self.mu * N * h
+            cap[:4] = self.mu_wheels * N * h
         if n > 4:
             cap[4:] = self.c_rr * N * h
         x, clamped, y = self.box.solve(y_star, cap, self._pattern)

@@ -230,7 +230,8 @@ class Fleet(FleetInterface):
         table, columns = self._fast_table()
         batches = {mode: ([], []) for mode in FAST_STEPS}
         for base, column in zip(self.bases, columns):
-            mode = base.body.mode if column is not None else None
+            # (a floor of patches steps on its own: its mu may change in any step)
+            mode = base.body.mode if column is not None and base.floor is None else None
             if mode in batches:
                 batches[mode][0].append(column)
                 batches[mode][1].append(base)

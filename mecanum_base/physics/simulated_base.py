@@ -26,6 +26,7 @@ from mecanum_base.core.odometry import Odometry
 from mecanum_base.core.params import BY_NAME, for_node, SIM
 from mecanum_base.physics.checks import combination_refusals
 from mecanum_base.physics.esc import esc_step
+from mecanum_base.physics.floor import Floor
 from mecanum_base.physics.paper import Paper
 from mecanum_base.physics.rigid_body import RigidBody
 from mecanum_base.physics.roller_contact import RollerContact
@@ -82,6 +83,9 @@ class SimulatedBase:
         old, self.body = self.body, MODELS[p['dynamics_model']].from_params(p, self.h)
         if old is not None:
             self.body.carry(old)
+        # a floor of patches: each wheel the mu under it, every step (roller_contact)
+        self.floor = Floor.of(p['friction_coefficient'], p['floor_patches']) \
+            if p['floor_patches'] and getattr(self.body, 'bounded', False) else None
         if self._rng is None or p['noise_seed'] != old_seed:
             self._rng = np.random.default_rng(p['noise_seed'])
 
@@ -108,6 +112,9 @@ class SimulatedBase:
     def step(self):
         """One physics step, general path: the ESCs (esc.esc_step), then the body model."""
         kp, ki_h, tmax = self.esc_gains
+        if self.floor is not None:
+            pose = self.pose
+            self.body.set_friction(self.floor.under(self.body.points, pose.x, pose.y, pose.yaw))
         z, u, clipped = esc_step(self.setpoint, self.body.wheel_speeds, self.z, kp, ki_h, tmax)
         self.saturated_steps += clipped
         self.q, displacement = self.body.move(self.q, u)
@@ -125,6 +132,10 @@ class SimulatedBase:
         """Run n physics steps (default one feedback period), on the fast path if possible."""
         n = self.period_steps if n is None else n
         done = 0
+        if self.floor is not None:  # the mu under the wheels may change in any step
+            for _ in range(n):
+                self.step()
+            return
         while done < n:
             done += self.body.fast_steps(self, n - done)
             if done < n:

@@ -26,7 +26,7 @@ from ament_index_python.packages import get_package_share_directory, PackageNotF
 from geometry_msgs.msg import Twist
 from mecanum_base.core.kinematics import MecanumKinematics
 from mecanum_base.core.odometry import wrap_angle, yaw_of_quaternion
-from mecanum_base.core.params import BY_NAME, DYNAMICS_MODELS
+from mecanum_base.core.params import BY_NAME, DYNAMICS_MODELS, floor_rectangles
 from mecanum_base.core.stamps import stamp_ns
 from mecanum_base.io import bag
 from mecanum_base.ros.recorder import Recorder, run_topics
@@ -212,20 +212,31 @@ class Demo(Node):
         return self.label, self.true_path, self.odom_path, self.error_series
 
 
-def plot(runs, path):
+def plot(runs, path, floor_patches=()):
     """
     Write a PNG of the runs: odometry (dashed) against the true path, and their distance.
 
-    runs: (label, true path, odometry path, error series) of each, as Demo.paths gives.
+    runs: (label, true path, odometry path, error series) of each, as Demo.paths gives;
+    floor_patches: the sim's (flat [x0, y0, x1, y1, mu, ...]), drawn under the paths with
+    their mu.
     """
     try:
         import matplotlib
         matplotlib.use('Agg')
+        import matplotlib.patches
         import matplotlib.pyplot as plt
     except ImportError:
         print('--plot needs matplotlib (pip install matplotlib)')
         return
     fig, (ax, ax_e) = plt.subplots(1, 2, figsize=(12, 6), gridspec_kw={'width_ratios': [1, 1]})
+    patches = list(floor_patches)
+    for k in range(0, len(patches) - 4, 5):
+        x0, y0, x1, y1, mu = patches[k:k + 5]
+        ax.add_patch(matplotlib.patches.Rectangle(
+            (x0, y0), x1 - x0, y1 - y0, color='0.85', zorder=0,
+            label='floor patch' if k == 0 else None))
+        ax.annotate('mu %g' % mu, (0.5 * (x0 + x1), 0.5 * (y0 + y1)), ha='center',
+                    va='center', fontsize='small', color='0.4')
     for i, (label, true_path, odom_path, errors) in enumerate(runs):
         color, name = 'C%d' % i, label or 'run'
         for pts, what, style in ((true_path, 'true pose', '-'), (odom_path, 'odometry', '--')):
@@ -326,6 +337,10 @@ def main(args=None):
                          'roller_contact)')
     ap.add_argument('--friction', type=float, metavar='MU',
                     help='one run on a floor of this friction_coefficient')
+    ap.add_argument('--floor-patches', metavar='X0,Y0,X1,Y1,MU[,...]',
+                    type=lambda text: [float(v) for v in text.split(',')], default=[],
+                    help="rectangles of another friction on the sim's floor, in odom "
+                         '(floor_patches; roller_contact), drawn in the plot')
     ap.add_argument('--namespace', default='/mecanum_demo')
     ap.add_argument('--record', metavar='FILE.mcap',
                     help='record every topic of the runs as a rosbag2 MCAP '
@@ -348,6 +363,14 @@ def main(args=None):
             sim['friction_coefficient'] = opts.friction
         runs = (('%s%s' % (sim['dynamics_model'], '' if opts.friction is None else
                            ', mu %g' % opts.friction), sim, {}),)
+    if opts.floor_patches:
+        why = floor_rectangles(opts.floor_patches)
+        if why is not None:
+            print('mecanum_demo: error: --floor-patches %s' % why, file=sys.stderr)
+            return 1
+        text = '[%s]' % ','.join(repr(v) for v in opts.floor_patches)
+        runs = tuple((label, dict(sim, floor_patches=text), driver)
+                     for label, sim, driver in runs)
     rclpy.init(args=ros_args, signal_handler_options=SignalHandlerOptions.NO)
     demos = []
     recorder = Recorder(opts.record) if opts.record else None
@@ -362,7 +385,7 @@ def main(args=None):
         if len(demos) > 1 or len(runs) > 1:
             table(demos)
         if opts.plot:
-            plot([d.paths() for d in demos], opts.plot)
+            plot([d.paths() for d in demos], opts.plot, opts.floor_patches)
         for demo in demos:
             demo.destroy_node()
         rclpy.try_shutdown()
