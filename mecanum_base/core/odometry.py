@@ -86,6 +86,12 @@ def yaw_of_quaternion(x, y, z, w):
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
+def quaternion_of_yaw(yaw):
+    """Return the unit quaternion (x, y, z, w) of the rotation by yaw (rad) about z."""
+    half = 0.5 * yaw
+    return 0.0, 0.0, math.sin(half), math.cos(half)
+
+
 class Odometry:
     """Pose of the base in the odometry frame, integrated one interval at a time."""
 
@@ -114,4 +120,4 @@ class Odometry:
     @property
     def quaternion(self):
         """(x, y, z, w) of the yaw rotation."""
-        return 0.0, 0.0, math.sin(0.5 * self.yaw), math.cos(0.5 * self.yaw)
+        return quaternion_of_yaw(self.yaw)

@@ -30,9 +30,9 @@ serialize_message's at every byte but padding, and deserialize to the same messa
 (test/test_wire.py).
 """
 
-import math
 import struct
 
+from mecanum_base.core.odometry import quaternion_of_yaw
 from mecanum_base.core.stamps import NS_PER_S
 
 ENCAPSULATION = b'\x00\x01\x00\x00'  # CDR, little endian, no options
@@ -174,7 +174,7 @@ class OdometryWire:
         """Return the Odometry at integer nanoseconds: pose (x, y, yaw), twist (vx, vy, wz)."""
         data = self._data
         _stamp_into(data, self._stamp, ns)
-        self._POSE.pack_into(data, self._pose, x, y, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
+        self._POSE.pack_into(data, self._pose, x, y, *quaternion_of_yaw(yaw)[2:])
         self._TWIST.pack_into(data, self._twist, vx, vy, wz)
         return bytes(data)
 
@@ -231,8 +231,7 @@ class ImuWire:
         self._VECTOR.pack_into(data, self._angular, *angular_velocity)
         self._VECTOR.pack_into(data, self._linear, *linear_acceleration)
         if self.orientation:
-            self._YAW.pack_into(data, self._orientation, math.sin(0.5 * yaw),
-                                math.cos(0.5 * yaw))
+            self._YAW.pack_into(data, self._orientation, *quaternion_of_yaw(yaw)[2:])
             self._DOUBLE.pack_into(data, self._orientation_covariance + 64, yaw_variance)
         return bytes(data)
 
