@@ -33,10 +33,10 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 from sim import DEMO_MODELS  # noqa: E402 - bench/sim.py's (on the tree under test)
 BASELINE = '91e8a72'
-ROUNDS = 3
-SECONDS = 2.5     # wall time per measurement [s]
+ROUNDS = 4
+SECONDS = 1.5     # CPU time per measurement [s]
 RATES = {'physics_rate': 1000.0, 'feedback_rate': 100.0}
-FLEET_SIZES = (1, 5, 20, 50)
+FLEET_SIZES = (5, 20, 50)
 CASES = [('one base, ' + label, 'single', params) for label, params in DEMO_MODELS] + [
     ('fleet of %d, roller_contact' % n, 'fleet', {'dynamics_model': 'roller_contact', 'n': n})
     for n in FLEET_SIZES]

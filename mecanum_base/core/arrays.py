@@ -42,7 +42,7 @@ class Arrays:
     @staticmethod
     def zeros_like(a):
         """Zeros shaped as a."""
-        return np.zeros_like(a, dtype=float)
+        return np.zeros(a.shape)
 
     @staticmethod
     def flag(f):
@@ -57,7 +57,7 @@ class Arrays:
     @classmethod
     def where(cls, condition, if_true, if_false):
         """Elementwise if_true() where condition, else if_false(): both are computed."""
-        if cls.fixed(condition):
+        if condition.__class__ is bool or cls.fixed(condition):
             return if_true() if condition else if_false()
         if not condition.any():
             return if_false()

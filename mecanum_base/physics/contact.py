@@ -250,50 +250,60 @@ class FastPath:
     The constants of the fast paths by name: arrays with the robot axis last.
 
     One base's are built by its FloorContact (N = 1); a fleet stacks its bases' along that
-    axis (`stack`), a column each. Rolling (all rollers stick along their axes, w = G v):
-    G and H (3 x 4: w_i = sum_j G[j, i] v_j, rho_i likewise with H), C (3 x 8: the rows of
-    [H^T G^T]), M_v_inv (3 x 3, of M_v = Mb + (Iw + h d) G^T G), wheel_t (T's wheel entries
-    -r_i t_ix), wheel_k (1/(r_i s_ix): Lambda_i = that times Iw (w_i - w+_i) + h (u_i -
-    d w+_i) + wheel_t_i Phi_i). Loads: n0, n_ax, n_ay, weight. Fixed (no roller slides or
-    rolls: w_i = vx / r_i, vy = wz = 0): inv_r, m_fixed = m + Iw sum 1/r_i^2, m_fixed_h = m
-    + (Iw + h d) sum 1/r_i^2, sx, sy (the roller axes), arm (p_iy - c_y), track (2 b).
-    Bounds: cap_h = mu h per wheel (0 without a bound) and no_cap (inf without, else 0),
-    cap_s (mu h or inf), cap_t = c_rr h, rolling_floor (0, or -inf without rolling
-    resistance: no rolling sign to keep). The ESC's gains kp, ki_h = ki h, tmax. Flags (bool
-    per base): transfer (the loads follow the acceleration), resists (c_rr > 0), bounded
+    axis (`stack`), a column each. Each is a product of the model's constants, taken once
+    so that a step makes fewer operations.
+
+    Rolling (all rollers stick along their axes, w = G v): D (3 x 10), the step's velocity
+    change on x = (f, q, dr): dv = M_v^-1 (h H^T f + h G^T q + m (dr, 0)), so D = M_v^-1
+    [h H^T, h G^T, m E], M_v = Mb + (Iw + h d) G^T G, E the first two unit columns; G and
+    GH (3 x 4 and 3 x 8: w_i = sum_j G[j, i] v_j, and then rho_i with H); swap_sign (1, -1:
+    the frame's turn, (vy, -vx)); com_arm (c_y, -c_x, 0: base_link's twist from the centre
+    of mass's); lam_w = Iw / (r_i s_ix), lam_h = h / (r_i s_ix), wheel_t (T's wheel entries
+    -r_i t_ix): Lambda_i = lam_w (w_i - w+_i) + lam_h (u_i - d w+_i + wheel_t_i f_i).
+    Loads: n0, n_ax, n_ay, weight. Fixed (no roller slides or rolls: w_i = vx / r_i, vy =
+    wz = 0): inv_r, iw_r = Iw / r_i, h_r = h / r_i, fixed_v = m_fixed / m_fixed_h and
+    fixed_u = h / m_fixed_h (m_fixed = m + Iw sum 1/r_i^2, m_fixed_h = m + (Iw + h d) sum
+    1/r_i^2), pair_arm (2 x 4: +-(p_iy -
+    c_y) / 2b, the front and rear pairs' sideways force from the F_ix), sy_sx = s_iy / s_ix
+    and cap_t_sx = c_rr h / s_ix (across the rollers), sx_sy = -s_ix / s_iy and cap_s_sy =
+    mu h / |s_iy| (along them, inf without a bound). Bounds: cap_h = mu h per wheel (0
+    without a bound) and no_cap (inf without, else 0), rolling_floor (0, or -inf without
+    rolling resistance: no rolling sign to keep). The ESC's gains kp, ki_h = ki h, tmax.
+    d, iw, m, neg_crr = -c_rr. Flags (per base, one plain bool where every base has the
+    same): transfer (the loads follow the acceleration), resists (c_rr > 0), bounded
     (roller_contact: friction bounds the rollers' axial impulses).
     """
 
     h: np.ndarray
+    D: np.ndarray
     G: np.ndarray
     GH: np.ndarray
-    C: np.ndarray
     swap_sign: np.ndarray
-    M_v_inv: np.ndarray
+    com_arm: np.ndarray
+    lam_w: np.ndarray
+    lam_h: np.ndarray
     wheel_t: np.ndarray
-    wheel_k: np.ndarray
     n0: np.ndarray
     n_ax: np.ndarray
     n_ay: np.ndarray
     weight: np.ndarray
     inv_r: np.ndarray
-    m_fixed: np.ndarray
-    m_fixed_h: np.ndarray
-    sx: np.ndarray
-    sy: np.ndarray
-    arm: np.ndarray
-    pair_sign: np.ndarray
-    track: np.ndarray
+    iw_r: np.ndarray
+    h_r: np.ndarray
+    fixed_v: np.ndarray
+    fixed_u: np.ndarray
+    pair_arm: np.ndarray
+    sy_sx: np.ndarray
+    cap_t_sx: np.ndarray
+    sx_sy: np.ndarray
+    cap_s_sy: np.ndarray
     d: np.ndarray
     iw: np.ndarray
     m: np.ndarray
     neg_crr: np.ndarray
     cap_h: np.ndarray
     no_cap: np.ndarray
-    cap_s: np.ndarray
-    cap_t: np.ndarray
     rolling_floor: np.ndarray
-    com_arm: np.ndarray
     kp: np.ndarray
     ki_h: np.ndarray
     tmax: np.ndarray
@@ -383,13 +393,11 @@ def rolling_step(xp, c, s):
     ok = abs(u) <= c.tmax                                 # per wheel, all four at the end
     N = loads(xp, c, s.A[0], s.A[1]) if xp.flag(c.transfer) else c.n0
     f = c.neg_crr * N * s.o
-    q = u - c.d * w
     turn = V[2] * h
     # Mb (v_rot - v) / m: (c - 1) (vx, vy) + s (vy, -vx), the frame turned by wz h
     dr = (xp.cos(turn) - 1.0) * V[:2] + xp.sin(turn) * V[1::-1] * c.swap_sign
-    r = xp.sum_rows(c.C * xp.concat((f, q))[None], axis=1) * h     # h (H^T f + G^T q)
-    r = xp.concat((r[:2] + c.m * dr, r[2:]))
-    dv = xp.sum_rows(c.M_v_inv * r[None], axis=1)
+    # dv = M_v^-1 (h H^T f + h G^T (u - d w) + m (dr, 0))
+    dv = xp.sum_rows(c.D * xp.concat((f, u - c.d * w, dr))[None], axis=1)
     nv = V + dv
     if xp.flag(c.resists):
         wr = xp.sum_rows(c.GH * nv[:, None], axis=0)      # w+ = G v+, rho+ = H v+
@@ -398,10 +406,13 @@ def rolling_step(xp, c, s):
     else:
         wn = xp.sum_rows(c.G * nv[:, None], axis=0)      # w+ = G v+
     if xp.flag(c.bounded):
-        lam = c.wheel_k * (c.iw * (w - wn) + h * (u - c.d * wn + c.wheel_t * f))
-        ok = ok & (abs(lam) <= c.cap_h * N + c.no_cap)
+        lam = c.lam_w * (w - wn) + c.lam_h * (u - c.d * wn + c.wheel_t * f)
+        cap_n = c.cap_h * N   # and no bound (no_cap: inf) where a base of a batch has none
+        cap = xp.where(c.bounded, lambda: cap_n, lambda: cap_n + c.no_cap)
+        ok = ok & (abs(lam) <= cap)
     move = (nv + nv[2] * c.com_arm) * h      # base_link's twist (vx + wz c_y, vy - wz c_x, wz)
-    return xp.all_rows(ok), {'V': nv, 'W': wn, 'A': (dv[:2] - dr) / h, 'Z': z, 'U': u}, tuple(move)
+    new = {'V': nv, 'W': wn, 'A': (dv[:2] - dr) / h, 'Z': z, 'U': u}
+    return xp.all_rows(ok), new, tuple(move)
 
 
 def fixed_step(xp, c, s):
@@ -422,22 +433,20 @@ def fixed_step(xp, c, s):
     h, vx, w = c.h, s.V[0], s.W
     z, u = pi_step(s.S, w, s.Z, c.kp, c.ki_h)
     N = loads(xp, c, s.A[0]) if xp.flag(c.transfer) else c.n0
-    nvx = (c.m_fixed * vx + h * xp.sum_rows(u * c.inv_r)) / c.m_fixed_h
+    nvx = c.fixed_v * vx + c.fixed_u * xp.sum_rows(u * c.inv_r)
     wn = nvx * c.inv_r
-    Fx = (c.iw * (w - wn) + h * (u - c.d * wn)) * c.inv_r
-    front = xp.sum_rows(c.arm * Fx) / c.track
-    # |t . F| = |-sy Fx + sx Fy| <= c_rr N h;  |s . F| = |sx Fx + sy Fy| <= mu N h
-    syF, tN = c.sy * Fx, c.cap_t * N
-    lo, hi = (syF - tN) / c.sx, (syF + tN) / c.sx
-    if xp.flag(c.bounded):
-        sN, sxF = c.cap_s * N, c.sx * Fx
-        c1, c2 = (-sN - sxF) / c.sy, (sN - sxF) / c.sy
-        lo_s, hi_s = xp.maximum(lo, xp.minimum(c1, c2)), xp.minimum(hi, xp.maximum(c1, c2))
+    Fx = c.iw_r * (w - wn) + c.h_r * (u - c.d * wn)     # (Iw (w - w+) + h (u - d w+)) / r
+    # the interval of F_iy: across the roller |t . F| = |-sy Fx + sx Fy| <= c_rr N h
+    mid, half = c.sy_sx * Fx, c.cap_t_sx * N
+    lo, hi = mid - half, mid + half
+    if xp.flag(c.bounded):   # and along it |s . F| = |sx Fx + sy Fy| <= mu N h
+        mid, half = c.sx_sy * Fx, c.cap_s_sy * N
+        lo_s, hi_s = xp.maximum(lo, mid - half), xp.minimum(hi, mid + half)
         lo = xp.where(c.bounded, lambda: lo_s, lambda: lo)
         hi = xp.where(c.bounded, lambda: hi_s, lambda: hi)
-    # the front pair's sideways force is front, the rear's -front: each within its sums
-    pair = front * c.pair_sign
-    ok = xp.all_rows((abs(u) <= c.tmax) & ~(lo > hi)) & xp.all_rows(
+    # the front pair's sideways force, and the rear's, each within its wheels' sums
+    pair = xp.sum_rows(c.pair_arm * Fx[None], axis=1)
+    ok = xp.all_rows((abs(u) <= c.tmax) & (lo <= hi)) & xp.all_rows(
         (lo[::2] + lo[1::2] <= pair) & (pair <= hi[::2] + hi[1::2]))
     zero = xp.zeros_like(s.V[1:])
     new = {'V': xp.concat((nvx[None], zero)), 'W': wn,
@@ -557,20 +566,23 @@ class FloorContact(Body):
         self.n_ax = -m * x * hc / (4 * b * b)
         self.n_ay = -m * y * hc / (4 * a * a)
         inv_r = 1.0 / self.radii
+        h, mu_h = self.h, self.mu * self.h if self.bounded else math.inf
+        m_fixed_h = m + (iw + h * d_m) * float(inv_r @ inv_r)
+        E = np.eye(3)[:, :2]
+        k = 1.0 / (self.radii * s[:, 0])
         self._constants = dict(  # noqa: C408 - the FastPath's names
-            h=self.h, G=self.G.T, GH=np.hstack([self.G.T, self.H.T]),
-            C=np.hstack([self.H.T, self.G.T]), swap_sign=np.array([1.0, -1.0]),
-            M_v_inv=np.linalg.inv(self.M_v), wheel_t=np.diag(self.T[3:]),
-            wheel_k=1.0 / (self.radii * s[:, 0]), n0=self.n0, n_ax=self.n_ax, n_ay=self.n_ay,
-            weight=self.weight, inv_r=inv_r, m_fixed=m + iw * float(inv_r @ inv_r),
-            m_fixed_h=m + (iw + self.h * d_m) * float(inv_r @ inv_r), sx=s[:, 0], sy=s[:, 1],
-            arm=d[:, 1], track=2.0 * b, d=d_m, iw=iw, m=m, neg_crr=-self.c_rr,
-            cap_h=np.full(4, self.mu * self.h if self.bounded else 0.0),
+            h=h, D=np.linalg.inv(self.M_v) @ np.hstack([h * self.H.T, h * self.G.T, m * E]),
+            G=self.G.T, GH=np.hstack([self.G.T, self.H.T]), swap_sign=np.array([1.0, -1.0]),
+            com_arm=np.array([cy, -cx, 0.0]), lam_w=iw * k, lam_h=h * k,
+            wheel_t=np.diag(self.T[3:]), n0=self.n0, n_ax=self.n_ax, n_ay=self.n_ay,
+            weight=self.weight, inv_r=inv_r, iw_r=iw * inv_r, h_r=h * inv_r,
+            fixed_v=(m + iw * float(inv_r @ inv_r)) / m_fixed_h, fixed_u=h / m_fixed_h,
+            pair_arm=np.array([d[:, 1], -d[:, 1]]) / (2.0 * b), sy_sx=s[:, 1] / s[:, 0],
+            cap_t_sx=self.c_rr * h / s[:, 0], sx_sy=-s[:, 0] / s[:, 1],
+            cap_s_sy=mu_h / np.abs(s[:, 1]), d=d_m, iw=iw, m=m, neg_crr=-self.c_rr,
+            cap_h=np.full(4, self.mu * h if self.bounded else 0.0),
             no_cap=0.0 if self.bounded else math.inf,
-            cap_s=np.full(4, self.mu * self.h if self.bounded else math.inf),
-            cap_t=self.c_rr * self.h,
-            rolling_floor=0.0 if self.c_rr else -math.inf, com_arm=np.array([cy, -cx, 0.0]),
-            pair_sign=np.array([1.0, -1.0]),
+            rolling_floor=0.0 if self.c_rr else -math.inf,
             transfer=hc != 0.0 or not np.all(self.n0 > 0.0), resists=self.c_rr > 0.0,
             bounded=self.bounded)
         self.nu = np.zeros(7)
@@ -596,7 +608,8 @@ class FloorContact(Body):
         if not self.bounded or np.array_equal(mu, self.mu_wheels):
             return
         self.mu_wheels = mu.copy()
-        self._constants.update(cap_h=mu * self.h, cap_s=mu * self.h)
+        self._constants.update(cap_h=mu * self.h,
+                               cap_s_sy=mu * self.h / np.abs(self.axes[:, 1]))
         self._fast_key = self._fast = None
         self._kernels = {}
 
@@ -731,7 +744,7 @@ class FloorContact(Body):
         if done:
             s = np.array(s)
             self.take(base, done, s[0:7], s[7:9], s[9:13], s[13:17], s[25:28].tolist(),
-                      s[28:32])
+                      base.q + self.h * s[28:32])
         return done
 
     def __getstate__(self):
@@ -752,16 +765,26 @@ class FloorContact(Body):
         return (self.nu.tolist() + self.accel.tolist() + base.z.tolist() + base.u.tolist()
                 + base.setpoint.tolist() + self.rolling_sign.tolist())
 
-    def take(self, base, done, nu, accel, z, u, pose, wheel_sums):
+    @staticmethod
+    def fast_columns(bases):
+        """Return the bases' fast-step state by name (FAST_STATE), a column each (C order)."""
+        nu = np.ascontiguousarray(np.array([b.body.nu for b in bases]).T)
+        out = {'V': nu[:3], 'W': nu[3:]}
+        for name, values in (('A', [b.body.accel for b in bases]), ('Z', [b.z for b in bases]),
+                             ('U', [b.u for b in bases]), ('S', [b.setpoint for b in bases]),
+                             ('o', [b.body.rolling_sign for b in bases])):
+            out[name] = np.ascontiguousarray(np.array(values).T)
+        return out
+
+    def take(self, base, done, nu, accel, z, u, pose, q):
         """
-        Take the state after `done` fast steps: nu, accel, the ESCs' z and u, the pose.
+        Take the state after `done` fast steps: nu, accel, the ESCs' z and u, the pose, q.
 
         Taken here or by a fleet's batch (physics.fleet) for many bases at once: float
-        arrays, kept as given; the wheel angles move by h times the sum of the steps' wheel
-        speeds.
+        arrays, kept as given; the wheel angles q moved by h times the sum of the steps'
+        wheel speeds.
         """
-        self.nu, self.accel, base.z, base.u = nu, accel, z, u
-        base.q = base.q + self.h * wheel_sums
+        self.nu, self.accel, base.z, base.u, base.q = nu, accel, z, u, q
         base.pose.x, base.pose.y, base.pose.yaw = pose
         base.steps += done
 

@@ -29,7 +29,7 @@ from collections import namedtuple
 
 from mecanum_base.core.arrays import ARRAYS
 from mecanum_base.core.odometry import pose_steps
-from mecanum_base.physics.contact import FAST_STATE, FAST_STEPS, FastPath
+from mecanum_base.physics.contact import FAST_STEPS, FastPath, FloorContact
 from mecanum_base.physics.imu import Imu, Readings
 from mecanum_base.physics.simulated_base import NAMES, SimulatedBase
 import numpy as np
@@ -361,12 +361,9 @@ class _Batch:
         self.law = FAST_STEPS[mode]
         self.bases = bases
         self.c = table if len(picks) == table.h.shape[-1] else table.columns(picks)
-        rows = np.array([b.body.fast_state(b) for b in bases]).T      # (state, B)
-        self.s, k = {}, 0
-        for name, size in FAST_STATE:
-            self.s[name] = np.ascontiguousarray(rows[k:k + size])
-            k += size
+        self.s = FloorContact.fast_columns(bases)
         self.pose = np.array([(b.pose.x, b.pose.y, b.pose.yaw) for b in bases]).T
+        self.q = np.array([b.q for b in bases]).T            # the wheel angles before
         self.SW = np.zeros((4, len(bases)))
         self.moves = []          # (ux, uy, theta) of each step taken, each (B,)
         self.done = 0
@@ -414,18 +411,19 @@ class _Batch:
         self.bases = [b for b, k in zip(self.bases, keep) if k]
         self.c = self.c.columns(np.flatnonzero(keep))
         self.s = {k: v[..., keep] for k, v in self.s.items()}
-        self.pose, self.SW = self.pose[:, keep], self.SW[:, keep]
+        self.pose, self.SW, self.q = self.pose[:, keep], self.SW[:, keep], self.q[:, keep]
         self.moves = [tuple(a[keep] for a in m) for m in self.moves]
 
     def _hand_back(self, columns, poses):
         """Hand the state after the steps taken back to bases[j] for j in columns."""
         s = self.s
-        rows = np.vstack([s['V'], s['W'], s['A'], s['Z'], s['U'], self.SW]).T.copy()
+        q = self.q + self.c.h * self.SW
+        rows = np.vstack([s['V'], s['W'], s['A'], s['Z'], s['U'], q]).T.copy()
         steps = np.array(self.moves) if self.moves else None          # (steps, 3, B)
-        for k, j in enumerate(columns):
+        for j, pose in zip(columns, poses.T.tolist()):
             row, base = rows[j], self.bases[j]
-            base.body.take(base, self.done, row[:7], row[7:9], row[9:13], row[13:17],
-                           poses[:, k].tolist(), row[17:])
+            base.body.take(base, self.done, row[:7], row[7:9], row[9:13], row[13:17], pose,
+                           row[17:])
             if base.moves is not None and steps is not None:
                 base.moves.extend(map(tuple, steps[:, :, j].tolist()))
 
