@@ -56,6 +56,26 @@ def test_a_straight_line_under_traction_is_a_triangle_at_the_forward_bound():
     assert set(s.bound) == {TRACTION}
 
 
+@pytest.mark.parametrize('points', [
+    [[0, 0, 0], [0.005, 0, 0]],                                   # shorter than the resolution
+    [[0, 0, 0], [0.3, 0, 0], [0.3, 0.005, 0], [0.6, 0.005, 0]],   # a jog between two corners
+    [[0, 0, 0], [0, 0, 0.03125], [0, 0, -1.0]],                   # a spin that reverses
+])
+def test_a_segment_shorter_than_the_resolution_between_rests_is_driven(points):
+    # each segment from rest to rest, in a time of the order of the triangle at the forward
+    # traction bound (it was 1e298 s: one interval with both ends at rest); a straight one
+    # exactly that triangle, as a longer line is
+    s = plan(points, _bounds(), 0.02)
+    _check(s, _bounds())
+    q = np.array(points, dtype=float)
+    length = np.linalg.norm(np.diff(q, axis=0) * (1.0, 1.0, K), axis=1)
+    forward = 0.8 * 0.3 * GRAVITY / (math.sqrt(2) + 0.3 * 0.1 / B)
+    triangles = [2.0 * math.sqrt(d / forward) for d in length]
+    if len(points) == 2:
+        assert s.duration == pytest.approx(triangles[0], rel=1e-9)
+    assert s.duration < 3.0 * sum(triangles)
+
+
 def test_top_speeds_are_the_wheels_on_a_diagonal_and_in_a_spin():
     free = Bounds(KIN, W)  # no traction bound: the speed jumps, the wheels limit it
     diagonal = plan([[0, 0, 0], [1.0, 1.0, 0]], free, 0.01)

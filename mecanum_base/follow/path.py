@@ -233,7 +233,12 @@ class Grid:
         metric = np.array([1.0, 1.0, k])
         seg = np.diff(q, axis=0)
         length = np.linalg.norm(seg * metric, axis=1)
-        pieces = np.maximum(1, np.ceil(length / resolution - 1e-9)).astype(int)
+        # a segment from rest to rest (the path's ends and its stops: a short path, a jog
+        # between two corners) in two pieces at least: a node between, where it may move
+        rest = np.asarray(stop, dtype=bool).copy()
+        rest[[0, -1]] = True
+        fewest = np.where(rest[:-1] & rest[1:], 2, 1)
+        pieces = np.maximum(fewest, np.ceil(length / resolution - 1e-9)).astype(int)
         start = np.repeat(np.arange(len(seg)), pieces)
         frac = np.concatenate([np.arange(n) / n for n in pieces])
         self.q = np.vstack([q[start] + frac[:, None] * seg[start], q[-1:]])
