@@ -309,6 +309,22 @@ def test_fast_path_equals_general_path(model, setpoint, mu, hc, c_rr, angle, rad
     assert fast.saturated_steps == slow.saturated_steps
 
 
+def test_friction_at_its_limit_on_a_rolling_wheel_is_no_slip():
+    # rolling resistance above mu (0.3 > 0.125): straight at 3 rad/s the friction of some
+    # rollers sits at its bound while every wheel rolls on the body's motion (rim speed =
+    # base speed); no slip is counted there, on the general path as on the fast one (the
+    # general path counted it on two wheels: hypothesis found it)
+    kw = {'dynamics_model': 'roller_contact', 'friction_coefficient': 0.125,
+          'rolling_resistance': 0.3, 'center_of_mass': [0.01, 0.0, 0.0]}
+    slow = SimulatedBase(**kw)
+    slow.set_setpoint([3.0] * 4)
+    for _ in range(30 * slow.period_steps):
+        slow.step()
+    r = slow.kinematics.wheel_radius
+    assert slow.twist[0] == pytest.approx(r * slow.qd[0], rel=1e-12)
+    assert list(slow.slip_steps) == [0, 0, 0, 0]
+
+
 def test_switching_models_keeps_the_motion():
     sim = SimulatedBase()
     sim.set_setpoint(sim.kinematics.inverse(0.3, 0.1, 0.2))
@@ -352,7 +368,8 @@ def test_sustained_slide_converges_in_the_step_and_drives_straight():
     w0 = float(sim.setpoint[0])
     for rate, (sim, rolling_rate) in runs.items():
         assert rolling_rate == pytest.approx(expected[2], rel=1e-6), rate
-        assert list(sim.body.sliding) == [True, False, False, True], rate
+        # wheel 4's friction at mu N too, but it rolls (sigma 0): only wheel 1 slides
+        assert list(sim.body.sliding) == [True, False, False, False], rate
         # wheels 2-4 roll without slip either way: the body goes straight at r w_i
         assert abs(sim.twist[2]) < 1e-12 and abs(sim.twist[1]) < 1e-12
         assert np.allclose(sim.twist[0], D['wheel_radius'] * sim.qd[1:], rtol=1e-9, atol=0)

@@ -813,9 +813,14 @@ class FloorContact(Body):
         self._pattern = np.sign(x) * clamped
         self.nu = y / self.m_step_sqrt
         self.accel = (self.nu[:2] - nu_rot[:2]) / h
-        sliding = clamped[:4]
+        at_limit = clamped[:4]
+        # a roller slides where its friction is at the limit and it moves along its axis: at
+        # the limit with sigma = 0 (to rounding) it rolls (rolling resistance above mu: the
+        # friction at its bound, the wheel on the body's motion)
+        sigma = self.W.T @ self.nu if at_limit.any() else np.zeros(4)
+        sliding = at_limit & (np.abs(sigma) > 1e-12 * (1.0 + float(np.max(np.abs(self.nu)))))
         self.impulse, self.sliding = x[:4], sliding
         self.rolling_impulse = x[4:] if self.c_rr > 0.0 else np.zeros(4)
-        self.slip = self.W.T @ self.nu if sliding.any() else np.zeros(4)
-        self._find_mode(sliding.any())
+        self.slip = sigma if sliding.any() else np.zeros(4)
+        self._find_mode(at_limit.any())
         return self.nu
