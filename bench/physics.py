@@ -36,6 +36,7 @@ BASELINE = '91e8a72'
 ROUNDS = 4
 SECONDS = 1.5     # CPU time per measurement [s]
 RATES = {'physics_rate': 1000.0, 'feedback_rate': 100.0}
+LATER = {'imu_rate': 0.0}   # features the baseline lacks, off where the tree has them
 FLEET_SIZES = (5, 20, 50)
 CASES = [('one base, ' + label, 'single', params) for label, params in DEMO_MODELS] + [
     ('fleet of %d, roller_contact' % n, 'fleet', {'dynamics_model': 'roller_contact', 'n': n})
@@ -50,14 +51,17 @@ def worker(kind, params, seconds):
     the tree under test (PYTHONPATH), timed on this process's CPU time: the other work on a
     shared machine weighs less on it than on the wall clock.
     """
+    from mecanum_base.physics.simulated_base import NAMES
+    # what the baseline has not (the IMU, since 1ec19e5): off, so both trees do the same work
+    later = {name: value for name, value in LATER.items() if name in NAMES}
     if kind == 'single':
         from sim import demo_path
-        params = dict(RATES, **params)
+        params = dict(RATES, **later, **params)
         demo_path(0.0, time.process_time, **params)   # a first pass: imports, caches
         rate = demo_path(seconds, time.process_time, **params)[0]
     else:
         from fleet import physics
-        params = dict(RATES, **params)
+        params = dict(RATES, **later, **params)
         n = params.pop('n')
         physics(n, 0.0, clock=time.process_time, params=params)
         rate = physics(n, seconds, clock=time.process_time, params=params)
@@ -119,7 +123,7 @@ def main():
         "(mecanum_base.tools.demo.PATH) from rest, again and again (bench/sim.py's demo_path, "
         "bench/fleet.py's physics); each measurement %.1f s of the process's CPU time in a "
         'process of its own, the two trees interleaved (each first in '
-        'turn); the best of %d rounds, same run:' % (
+        'turn); the IMU (which the baseline has not) off; the best of %d rounds, same run:' % (
             BASELINE, RATES['feedback_rate'], args.seconds, args.rounds),
         '',
         '| case | %s: physics steps/s (per robot) | today: physics steps/s (per robot) '
