@@ -21,7 +21,7 @@ from mecanum_base.follow.timing import Bounds, plan
 from mecanum_base.follow.tracking import largest_share
 from mecanum_base.follow.traction import Traction
 from mecanum_base.physics.simulated_base import SimulatedBase
-from mecanum_base.tools.follow_demo import cross_track
+from mecanum_base.tools.follow_demo import cross_track, yaw_error
 import numpy as np
 import pytest
 
@@ -94,26 +94,6 @@ def follower(mu, **kw):
     return Follower(Settings(**settings), Bounds(KIN, W, traction=traction(mu)))
 
 
-def yaw_error(truth, points):
-    """
-    Return per true pose |yaw - the path's yaw| at the path's nearest pose.
-
-    Nearest in (x, y, k yaw), the true yaw unwrapped along the run: where the path crosses
-    itself (the lemniscate's middle) the branch of the same heading.
-    """
-    path = np.array(points, dtype=float)
-    path[:, 2] = np.unwrap(path[:, 2])
-    yaw = np.unwrap(truth[:, 2])
-    yaw += 2.0 * math.pi * round((path[0, 2] - yaw[0]) / (2.0 * math.pi))
-    metric = np.array([1.0, 1.0, KIN.k])
-    out = []
-    for chunk in range(0, len(truth), 256):
-        q = np.column_stack([truth[chunk:chunk + 256, :2], yaw[chunk:chunk + 256]])
-        d = np.linalg.norm((q[:, None, :] - path[None, :, :]) * metric, axis=2)
-        out.append(np.abs(q[:, 2] - path[np.argmin(d, axis=1), 2]))
-    return np.concatenate(out)
-
-
 class Run:
     """One run: the truth, the commands, the slip; `lap` from the path to done [s]."""
 
@@ -159,7 +139,7 @@ class Run:
         truth = np.array(self.truth)
         err = cross_track(truth[:, :2], np.asarray(points)[:, :2])
         self.rms, self.max = float(np.sqrt(np.mean(err ** 2))), float(np.max(err))
-        self.yaw_max = float(np.max(yaw_error(truth, points)))
+        self.yaw_max = float(np.max(yaw_error(truth, points, KIN.k)))
         self.slip = base.slipping / base.steps if base.steps else 0.0
         self.goal_error = math.hypot(base.pose.x - points[-1][0], base.pose.y - points[-1][1])
 
@@ -290,7 +270,10 @@ def test_paths_re_sent_every_half_second_keep_the_lap(base, turns):
     # issue 21: every new path started at rest: a base at speed stopped at each replan
     path = turning_lemniscate(turns=turns)
     single = Run(path, BASES[base](0.3), follower(0.3), 20.0)
-    replanned = Run(path, BASES[base](0.3), follower(0.3), 20.0, every=0.5)
+    f = follower(0.3)
+    replanned = Run(path, BASES[base](0.3), f, 20.0, every=0.5)
+    # one run: its time to done counts from the first path (the others went on from it)
+    assert f.finished_after == pytest.approx(replanned.lap, abs=1e-6)
     assert single.lap is not None and replanned.lap is not None
     assert replanned.lap <= 1.1 * single.lap, (replanned.lap, single.lap)
     assert replanned.slip < 0.02, replanned.slip

@@ -99,6 +99,7 @@ class Follower:
         self.result = st.Result()
         self.schedule = None
         self.start_ns = None
+        self.run_ns = None          # when the run began: its first path from rest
         self.offset = 0.0           # the schedule's time at the start [s]
         self.last_twist, self.last_ns = (0.0, 0.0, 0.0), None
         self.last = None            # the last Command
@@ -153,7 +154,11 @@ class Follower:
 
     @property
     def finished_after(self):
-        """Return seconds from the start to done (None before)."""
+        """
+        Return seconds from the run's start to done (None before).
+
+        Paths that go on at speed from one another (re-sent as the base drives) are one run.
+        """
         return self.result.finished_after
 
     def elapsed(self, now_ns):
@@ -265,6 +270,8 @@ class Follower:
         self.offset = self._offset(schedule)
         if not moving:
             self.last_twist, self.last_ns = (0.0, 0.0, 0.0), int(now_ns)
+        if not (moving and schedule.start_speed > 0.0) or self.run_ns is None:
+            self.run_ns = int(now_ns)   # a path that goes on at speed goes on with the run
         self.result.start(now_ns)
 
     def stop(self, reason=st.EMPTY_PATH):
@@ -377,7 +384,7 @@ class Follower:
             return self._command(zero, out.reference, cross, out.along_track, progress)
         if t >= sched.duration + s.smoothing:  # the reference has come to rest
             if self._at_goal(pose, sched):
-                self.result.done(self.elapsed(now_ns))
+                self.result.done((now_ns - self.run_ns) * 1e-9)
                 return self._command(zero, out.reference, cross, out.along_track, 1.0)
             self.result.hold(now_ns)
         twist = out.twist if all(map(math.isfinite, out.twist)) else zero

@@ -39,7 +39,8 @@ GRIPPY = 10.0  # (ii)'s belief about the floor: the timing is left as it is
 COMMAND_RATE = 100.0
 
 Result = namedtuple('Result', 'label path mode feedback mu lap planned cross_rms cross_max '
-                              'final_odom_error true_path odom_path errors')
+                              'final_odom_error true_path odom_path errors yaw_max slip '
+                              'state')
 
 
 def figure_eight(n=800, width=2.0, height=1.0):
@@ -55,7 +56,21 @@ def corners(side=1.0):
                     dtype=float)
 
 
-PATHS = {'figure-eight': figure_eight, 'corners': corners}
+def turning(n=800, width=2.0, height=1.0):
+    """Make the figure-eight whose yaw turns from 0 to 2 pi along it (turning while driving)."""
+    q = figure_eight(n, width, height)
+    q[:, 2] = np.linspace(0.0, 2.0 * math.pi, n + 1)
+    return q
+
+
+def hexagon(side=0.75):
+    """Make a regular hexagon of 120 degree corners from the origin, heading 0: (7, 3)."""
+    ang = np.arange(7) * math.pi / 3.0
+    return np.column_stack([side * np.cos(ang) - side, side * np.sin(ang), np.zeros(7)])
+
+
+PATHS = {'figure-eight': figure_eight, 'corners': corners, 'turning': turning,
+         'hexagon': hexagon}
 
 
 def default_schedule(points, mu):
@@ -96,6 +111,28 @@ def cross_track(points, path):
     return out
 
 
+def yaw_error(truth, points, k):
+    """
+    Return per true pose (m, 3) |yaw - the path's yaw| at the path's nearest pose [rad].
+
+    Nearest in (x, y, k yaw), the true yaw unwrapped along the run: where the path crosses
+    itself (the figure-eight's middle) the branch of the same heading.
+    """
+    path = np.array(points, dtype=float)
+    path[:, 2] = np.unwrap(path[:, 2])
+    truth = np.asarray(truth, dtype=float).reshape(-1, 3)
+    yaw = np.unwrap(truth[:, 2])
+    if len(yaw):
+        yaw += 2.0 * math.pi * round((path[0, 2] - yaw[0]) / (2.0 * math.pi))
+    metric = np.array([1.0, 1.0, k])
+    out = [np.zeros(0)]
+    for i in range(0, len(truth), 256):
+        q = np.column_stack([truth[i:i + 256, :2], yaw[i:i + 256]])
+        d = np.linalg.norm((q[:, None, :] - path[None, :, :]) * metric, axis=2)
+        out.append(np.abs(q[:, 2] - path[np.argmin(d, axis=1), 2]))
+    return np.concatenate(out)
+
+
 def _pose(msg):
     p, q = msg.pose.pose.position, msg.pose.pose.orientation
     return p.x, p.y, yaw_of_quaternion(q.x, q.y, q.z, q.w)
@@ -104,11 +141,15 @@ def _pose(msg):
 class FollowRun(Node):
     """Publish one path to a follower; record the truth, odometry and the follower's status."""
 
-    def __init__(self, namespace, points, stamps=None, timeout=60.0):
+    def __init__(self, namespace, points, stamps=None, timeout=60.0, every=None):
         super().__init__('mecanum_follow_run', namespace=namespace,
                          parameter_overrides=[Parameter('use_sim_time', value=True)])
         self.points, self.stamps, self.timeout = points, stamps, timeout
         self.follower_name = namespace.rstrip('/') + '/mecanum_follow'
+        self.sim_name = namespace.rstrip('/') + '/mecanum_sim'
+        self.slip = []          # (t s, the largest wheel's share of slipping steps)
+        self.every = every      # re-send the rest of the path every this [s of sim time]
+        self.resent_ns, self.index, self.resends = None, 0, 0
         self.path_pub = self.create_publisher(Path, 'path', 10)
         self.truth, self.odom = [], []   # (t s, x, y, yaw), t on the sim clock
         self._truth_at = {}
@@ -142,6 +183,12 @@ class FollowRun(Node):
         for status in msg.status:
             if status.name == self.follower_name:
                 self.status = {kv.key: kv.value for kv in status.values}
+            elif status.name == self.sim_name:
+                shares = [float(kv.value) for kv in status.values
+                          if kv.key.endswith('.slip_fraction')]
+                if shares:
+                    t = Time.from_msg(msg.header.stamp).nanoseconds * 1e-9
+                    self.slip.append((t, max(shares)))
 
     def _tick(self):
         if time.monotonic() - self.wall_start > self.timeout and not self.finished.done():
@@ -153,13 +200,31 @@ class FollowRun(Node):
             if ready:
                 self._send()
             return
-        if self.status.get('state') in ('done', 'stopped') and not self.finished.done():
+        if self.status.get('state') in ('done', 'stopped', 'failed') and \
+                not self.finished.done():
             self.finished.set_result(True)
+            return
+        now = self.get_clock().now().nanoseconds
+        if self.every is not None and self.truth and \
+                now - (self.resent_ns or self.sent_ns) >= self.every * 1e9:
+            # a navigation stack: the rest of the path from the pose nearest the base
+            here = np.array(self.truth[-1][1:3])
+            near = np.linalg.norm(self.points[self.index:self.index + 200, :2] - here, axis=1)
+            self.index += int(np.argmin(near))
+            self.resent_ns = now
+            if self.index < len(self.points) - 2:
+                self.resends += 1
+                self._publish(self.points[self.index:])
 
     def _send(self):
+        self.sent_ns = self.get_clock().now().nanoseconds
+        self.status = {}
+        self._publish(self.points)
+
+    def _publish(self, points):
         msg = Path()
         msg.header.frame_id = 'odom'
-        for i, (x, y, yaw) in enumerate(self.points):
+        for i, (x, y, yaw) in enumerate(points):
             pose = PoseStamped()
             pose.header.frame_id = 'odom'
             if self.stamps is not None:
@@ -168,8 +233,6 @@ class FollowRun(Node):
             pose.pose.orientation.z = math.sin(0.5 * yaw)
             pose.pose.orientation.w = math.cos(0.5 * yaw)
             msg.poses.append(pose)
-        self.sent_ns = self.get_clock().now().nanoseconds
-        self.status = {}
         self.path_pub.publish(msg)
 
 
@@ -198,8 +261,8 @@ def node_parameters(mode, feedback, mu, speed):
 def analyse(run, label, path_name, mode, feedback, mu, planned, hold=1.0):
     """Make the Result of a finished FollowRun: lap, errors against the true path."""
     dense = PATHS[path_name]()
-    if path_name == 'figure-eight':
-        dense = figure_eight(4000)
+    if path_name in ('figure-eight', 'turning'):
+        dense = PATHS[path_name](4000)
     start = run.sent_ns * 1e-9 if run.sent_ns is not None else 0.0
     finished = float(run.status.get('finished_after', '-1'))
     lap = finished if finished >= 0 else math.nan
@@ -216,11 +279,17 @@ def analyse(run, label, path_name, mode, feedback, mu, planned, hold=1.0):
         rms = peak = math.nan
         errors = []
     final = run.odom_error if run.odom_error is not None else math.nan
+    k = BY_NAME['half_track_width'].default + BY_NAME['half_wheelbase'].default
+    yaw = yaw_error(truth[:, 1:4], dense, k) if len(truth) else np.zeros(0)
+    slip = [share for t, share in run.slip if start < t <= end]
     return Result(label, path_name, mode, feedback, mu, lap, planned, rms, peak, final,
-                  truth[:, 1:3].tolist(), odom[:, 1:3].tolist(), errors)
+                  truth[:, 1:3].tolist(), odom[:, 1:3].tolist(), errors,
+                  float(np.max(yaw)) if len(yaw) else math.nan,
+                  float(np.mean(slip)) if slip else math.nan, run.status.get('state', ''))
 
 
-def cases(mu, feedbacks=('ground_truth', 'odom'), paths=('figure-eight', 'corners')):
+def cases(mu, feedbacks=('ground_truth', 'odom'), paths=('figure-eight', 'corners'),
+          modes=('i', 'ii', 'iii')):
     """Give (label, path name, mode, feedback, points, stamps, planned) of each run."""
     k = BY_NAME['half_track_width'].default + BY_NAME['half_wheelbase'].default
     for path_name in paths:
@@ -228,6 +297,8 @@ def cases(mu, feedbacks=('ground_truth', 'odom'), paths=('figure-eight', 'corner
         schedule = default_schedule(points, mu)
         for feedback in feedbacks:
             for mode, what in MODES:
+                if mode not in modes:
+                    continue
                 stamps = constant_speed_stamps(points, schedule.duration, k) \
                     if mode == 'ii' else None
                 label = '(%s) %s, %s, %s, mu %g' % (mode, what, path_name, feedback, mu)
@@ -294,19 +365,22 @@ MODULES = {'mecanum_sim': 'nodes.sim', 'mecanum_driver': 'nodes.driver',
            'mecanum_follow': 'nodes.follow'}
 
 
-def run_case(case, mu, speed, start, namespace):
+def run_case(case, mu, speed, start, namespace, every=None, follower_params=None):
     """
     Run one case of `cases` and return its Result.
 
     start(executable, namespace, params) starts a node process and returns something with
-    stop(); the three are stopped when the run ends.
+    stop(); the three are stopped when the run ends. every: re-send the rest of the path
+    every this [s]; follower_params: the follower's parameters beyond the mode's.
     """
     from mecanum_base.ros.runtime import spin
     label, path_name, mode, feedback, points, stamps, planned = case
     sim, driver, follower = node_parameters(mode, feedback, mu, speed)
+    follower.update(follower_params or {})
     procs = [start('mecanum_sim', namespace, sim), start('mecanum_driver', namespace, driver),
              start('mecanum_follow', namespace, follower)]
-    run = FollowRun(namespace, points, stamps, timeout=30.0 + 3.0 * (planned + 5.0) / speed)
+    run = FollowRun(namespace, points, stamps, timeout=30.0 + 3.0 * (planned + 5.0) / speed,
+                    every=every)
     try:
         spin(run, run.finished)
     finally:
