@@ -369,8 +369,7 @@ def test_the_pose_is_predicted_over_its_age_and_the_latency():
 
 def test_the_command_changes_no_faster_than_the_floor_allows():
     # a base found 0.5 m off the path: the feedback asks for a jump, the command ramps at
-    # most at the traction bound with the schedule's margin (never more of the floor than
-    # the schedule may ask)
+    # most at the unmargined traction bound
     traction = _traction()
     s = plan([[0, 0, 0], [1.0, 0, 0]], _bounds(), 0.01)
     f = _follower(traction, max_cross_track_error=1.0)
@@ -380,8 +379,8 @@ def test_the_command_changes_no_faster_than_the_floor_allows():
     for k in range(1, 30):
         cmd = f.update(Pose(0.0, -0.5, 0.0, k * dt_ns), k * dt_ns)
         q = [(a - b) / 0.01 for a, b in zip(cmd.twist, last)]
-        assert traction.scale(q) >= 1.0 - 1e-9
+        assert traction.scale(q) / traction.margin >= 1.0 - 1e-9
         last = cmd.twist
-        used.append(1.0 / traction.scale(q))
+        used.append(traction.margin / traction.scale(q))
     # and it does go there, at that bound
     assert max(used) == pytest.approx(1.0, rel=1e-9) and last[1] > 0.3

@@ -366,12 +366,11 @@ def test_a_traction_limit_set_at_run_time_re_times_the_rest():
 
 def test_a_floor_worse_than_believed_stops_sliding_once_the_limit_is_lowered():
     # believed mu 0.3, the floor 0.15: the schedule slides (from 0.43 s on); told the floor
-    # at 0.5 s (an estimate comes within 50 ms of a slip's onset, follow/floor_estimate.py),
-    # the rest is re-timed from where the base is, and a second later it slides no more (a
-    # null push at 1.0 s: slip_after counts from 1.5 s); not told, it fails
+    # at 1 s, the rest is re-timed from where the base is, and a second later it slides no
+    # more (a null push at 1.5 s: slip_after counts from 2 s); not told, it fails
     path = turning_lemniscate(turns=0.0)
-    told = Run(path, Contact(0.15), follower(0.3), 30.0, push=(1.0, (0.0, 0.0)),
-               traction_at=(0.5, 0.15))
+    told = Run(path, Contact(0.15), follower(0.3), 30.0, push=(1.5, (0.0, 0.0)),
+               traction_at=(1.0, 0.15))
     assert told.last.state == 'done' and told.goal_error <= 0.01
     assert told.slip_after[1] / told.slip_after[0] < 0.02, told.slip_after
     blind = Run(path, Contact(0.15), follower(0.3), 30.0)

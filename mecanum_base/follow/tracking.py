@@ -21,10 +21,7 @@ Within the floor (`within_traction`). What the rollers must pass is the body's a
 over the floor, a = dv/dt + w x v in base_link (a command held steady in base_link while the
 base turns is a rotating velocity over the floor): the command's change from the last one,
 and its distance from the body's measured twist (what the speed loops will close in
-SLIP_HORIZON), are kept inside the traction polytope at the centre of mass, with the
-margin the schedule has (traction_margin): the feedback's corrections ask no more of the
-floor than the schedule may (at the unmargined polytope a correction meets the speed loops'
-overshoot at the floor's limit, and slides: the loaded pipeline's runs of 33 % slip).
+SLIP_HORIZON), are kept inside the unmargined traction polytope at the centre of mass.
 """
 
 from dataclasses import dataclass, replace
@@ -189,10 +186,11 @@ def largest_share(traction, change, rate, twist):
     Return the largest s in [0, 1] whose change s * change keeps the floor within traction.
 
     The centre of mass's acceleration over the floor (floor_acceleration, com_acceleration)
-    against the (margined) polytope. If even no change is outside it (the motion itself
+    against the unmargined polytope. If even no change is outside it (the motion itself
     asks too much: its w x v), the s that is least outside.
     """
     G, e = traction.rows()
+    e = e / traction.margin
     com = traction.center_of_mass
     wz = twist[2]
 
