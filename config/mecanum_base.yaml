@@ -81,3 +81,4 @@
     max_cross_track_error: 0.1  # the pose source further from the path than this [m]: failed, the base stopped (WARN beyond half of it)
     progress_timeout: 5.0  # no progress along the path (or, holding, not at the goal) for this long [s]: failed, the base stopped
     corner_tolerance: 0.0  # how far from its vertex a corner may be blended [m]; 0: through the vertex, at rest there
+    adapt_traction: true  # take the lower of traction_coefficient and the driver's estimate on `traction`, the rest of the path re-timed when it drops (a better floor trusted over 5 s)

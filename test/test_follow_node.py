@@ -48,9 +48,9 @@ def _path(points, frame='odom'):
     return msg
 
 
-def _start(launch, test_node, ns, sim=None, follower=None):
+def _start(launch, test_node, ns, sim=None, follower=None, driver_args=()):
     procs = [launch('mecanum_sim', namespace=ns, params={**SIM, **(sim or {})}),
-             launch('mecanum_driver', namespace=ns, params=DRIVER),
+             launch('mecanum_driver', namespace=ns, params=DRIVER, extra_args=driver_args),
              launch('mecanum_follow', namespace=ns, params={**FOLLOWER, **(follower or {})})]
     diag = test_node.collect(DiagnosticArray, '/diagnostics', depth=1000)
     truth = test_node.collect(Odometry, ns + '/ground_truth', depth=10000)
@@ -135,10 +135,12 @@ def test_a_floor_worse_than_believed_fails_with_its_reason_and_stops(launch, tes
                                                                      namespace):
     # the follower believes mu 0.8, the floor gives 0.1: the figure-eight's schedule slides
     # the base off the path; beyond max_cross_track_error it fails (ERROR, the reason in the
-    # log and the status) and stops the base, never saying done
+    # log and the status) and stops the base, never saying done (the driver's estimate of
+    # the floor kept from it: it believes 0.8)
     from mecanum_base.tools.follow_demo import figure_eight
     procs, diag, truth, name, pub = _start(launch, test_node, namespace,
-                                           sim={'friction_coefficient': 0.1})
+                                           sim={'friction_coefficient': 0.1},
+                                           driver_args=['-r', 'traction:=driver_traction'])
     pub.publish(_path(figure_eight(200)))
     failed = diagnostics(diag, name, lambda v: v.get('state') in ('failed', 'done'), 30.0)
     count = len(truth)

@@ -462,6 +462,10 @@ SCHEMA = (
     Param('corner_tolerance', 0.0,
           'how far from its vertex a corner may be blended [m]; 0: through the vertex, at '
           'rest there', frozenset((FOLLOW,)), bounds=(0.0, 10.0)),
+    Param('adapt_traction', True,
+          "take the lower of traction_coefficient and the driver's estimate on `traction`, "
+          'the rest of the path re-timed when it drops (a better floor trusted over 5 s)',
+          frozenset((FOLLOW,))),
 )
 
 BY_NAME = {p.name: p for p in SCHEMA}

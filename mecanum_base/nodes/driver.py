@@ -369,7 +369,9 @@ class MecanumDriver(Node):
                     steady_ns - self._event_ns >= EVENT_PERIOD_NS:
                 self._event_ns = steady_ns
                 self._publish_diagnostics(event=True)
-        estimate = floor.estimate
+        # on `traction` only from the IMU's: the wheels' alone is a lower bound (the most the
+        # floor held before a wheel let go) that would slow a follower for nothing
+        estimate = floor.estimate if self.imu_topic else None
         if estimate is not None and (self._traction_sent is None or abs(
                 estimate - self._traction_sent) >= TRACTION_STEP):
             self._traction_sent = estimate

@@ -4,7 +4,9 @@ mecanum_follow: a nav_msgs/Path in, cmd_vel out, timed as fast as the base and t
 Thin glue around the follow package (follower.Follower: the path, its timing, the tracking
 law and the result). Frames: the path's poses and the pose source in one fixed frame;
 cmd_vel in base_link (REP 103/105). A traction_coefficient set at run time re-times the
-rest of the path being followed (Follower.set_traction).
+rest of the path being followed (Follower.set_traction); so does, with adapt_traction, the
+driver's estimate of the floor on `traction` (floor_estimate.TractionLimit: the lower of
+the two, a worse floor at once, a better one slowly).
 """
 
 import math
@@ -15,6 +17,7 @@ from mecanum_base.core.kinematics import MecanumKinematics
 from mecanum_base.core.params import FOLLOW
 from mecanum_base.core.stamps import set_stamp, stamp_ns
 from mecanum_base.follow import state as st
+from mecanum_base.follow.floor_estimate import TractionLimit
 from mecanum_base.follow.follower import Follower, Pose, Settings
 from mecanum_base.follow.path import clean, PathError
 from mecanum_base.follow.timing import BOUNDS, Bounds
@@ -28,11 +31,13 @@ import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
+from std_msgs.msg import Float64
 
 _AXES = ('linear.x', 'linear.y', 'angular.z')
 # Every kind of bad input, all counted in /diagnostics from the start (0 until one comes).
 KINDS = ('not_finite', 'frame_mismatch', 'no_pose', 'repeated_poses', 'stamps_not_increasing',
-         'yaw_jump', 'single_pose', 'degenerate_path', 'pose_type', 'nan_pose', 'nan_output')
+         'yaw_jump', 'single_pose', 'degenerate_path', 'pose_type', 'nan_pose', 'nan_output',
+         'nan_traction')
 _LEVELS = {st.OK: DiagnosticStatus.OK, st.WARN: DiagnosticStatus.WARN,
            st.ERROR: DiagnosticStatus.ERROR}
 _ZEROS_AFTER_STOP = 3   # zero commands sent when the follower stops moving the base
@@ -50,6 +55,7 @@ class MecanumFollow(Node):
         super().__init__('mecanum_follow', **kwargs)
         self.bad = BadInput(self.get_logger())
         self.follower = None
+        self.limit = None          # floor_estimate.TractionLimit: the mu timed with
         self.timer = None
         self.pose = None           # follower.Pose of the latest pose, stamped on arrival
         self.pose_frame = None
@@ -68,6 +74,7 @@ class MecanumFollow(Node):
         self.reference_pub = self.create_publisher(PoseStamped, 'reference', 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(Path, 'path', self._on_path, 10)
+        self.create_subscription(Float64, 'traction', self._on_traction, latched)
         self.pose_topic = self.resolve_topic_name(self.p['pose_topic'])
         # The pose source's type from the graph, on the steady clock (before any /clock).
         self.graph_timer = self.create_timer(0.2, self._find_pose_source,
@@ -98,12 +105,18 @@ class MecanumFollow(Node):
             resolution=p['path_resolution'])
         if self.follower is None:
             self.follower = Follower(settings, bounds)
+            self.limit = TractionLimit(traction.mu, p['adapt_traction'])
+            if self.limit.used != traction.mu:
+                self.follower.set_traction(self.limit.used, None, 0)
         else:  # the path being followed carries on; new paths are timed with the new bounds
             self.follower.configure(settings, bounds)
-            if self.follower.set_traction(traction.mu, self.pose,
+            self.limit.configure(traction.mu, p['adapt_traction'])
+            if self.follower.set_traction(self.limit.used, self.pose,
                                           self.get_clock().now().nanoseconds):
-                self.get_logger().info('traction_coefficient %g: the rest of the path '
-                                       're-timed' % traction.mu)
+                self.get_logger().info('traction_coefficient %g%s: the rest of the path '
+                                       're-timed with mu %g' % (
+                                           traction.mu, ', adapt_traction %s' % str(
+                                               self.limit.adapt).lower(), self.limit.used))
         period = 1.0 / p['command_rate']
         if self.timer is None or abs(self.timer.timer_period_ns - period * 1e9) > 1:
             if self.timer is not None:
@@ -213,8 +226,30 @@ class MecanumFollow(Node):
 
     # Commands --------------------------------------------------------------------------
 
+    def _on_traction(self, msg):
+        """Take the driver's estimate of the floor's mu (latched): the lower mu at once."""
+        mu = float(msg.data)
+        if not (math.isfinite(mu) and mu > 0.0):
+            self.bad('nan_traction', 'traction %r is not a finite mu > 0' % msg.data)
+            return
+        now_ns = self.get_clock().now().nanoseconds
+        was = self.limit.used
+        used = self.limit.estimate(mu, now_ns)
+        if used is not None:
+            self.follower.set_traction(used, self.pose, now_ns)
+            self.get_logger().warning(
+                'the floor is worse than believed: mu %.3f estimated (traction_coefficient '
+                '%g): timed with mu %.3f from now' % (mu, self.limit.coefficient, used)
+                if used < was else 'the floor: mu %.3f estimated: timed with mu %.3f'
+                % (mu, used))
+
     def _tick(self):
         now = self.get_clock().now()
+        risen = self.limit.update(now.nanoseconds)  # a better floor, trusted slowly
+        if risen is not None:
+            self.follower.set_traction(risen, self.pose, now.nanoseconds)
+            self.get_logger().info('the floor is better than the last estimate said: timed '
+                                   'with mu %.3f from now' % risen, throttle_duration_sec=2.0)
         was = self.follower.state
         cmd = self.last = self.follower.update(self.pose, now.nanoseconds)
         self.level_seen = max(self.level_seen, cmd.level)  # the worst since the last status
@@ -286,6 +321,8 @@ class MecanumFollow(Node):
             'recoveries': f.recoveries,
             'recovering': f.recovering(now.nanoseconds),
             'traction_used': f.mu_used if f.mu_used is not None else 0.0,
+            'traction_estimate': math.nan if self.limit.estimated is None else
+            self.limit.estimated,
         }
         if sched is not None:
             t = f.elapsed(now.nanoseconds)
