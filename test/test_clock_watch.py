@@ -8,6 +8,7 @@ slow or jumps) is deterministic.
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from lanes import examples
 from mecanum_base.core.clock_watch import ClockWatch, WAIT_WARN_NS, WATCH_PERIOD_NS
 import pytest
 
@@ -95,7 +96,7 @@ def test_it_recovers_when_the_clock_moves_again():
     assert not w.stopped(4000 * MS) and not w.expired(4000 * MS) and w.stops == 1
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=examples(100), deadline=None)
 @given(st.floats(0.01, 1000.0), st.integers(0, 10 ** 12))
 def test_a_moving_clock_is_never_stopped_whatever_its_pace(factor, start):
     """Faster than real time (or slower, down to 1 %): a clock that moves is not stopped."""

@@ -9,6 +9,7 @@ import math
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from lanes import examples
 from mecanum_base.core.command import CommandPath
 from mecanum_base.core.kinematics import MecanumKinematics
 from mecanum_base.core.limits import TwistLimiter
@@ -164,7 +165,7 @@ def test_final_guard_never_a_nan():
     assert wheels == [0.0] * 4 and c.not_finite == 1 and c.commanded == (0.0, 0.0, 0.0)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(st.floats(1e-3, 2.0), st.floats(1e-3, 2.0), st.floats(1e-3, 2.0),
        st.lists(st.floats(-1e308, 1e308), min_size=3, max_size=3), st.floats(1e-3, 1e6))
 def test_any_finite_command_finite_and_bounded(r, a, b, v, max_speed):
@@ -187,7 +188,7 @@ def test_huge_command_gets_the_wheels_of_a_fast_one():
         assert huge.saturations == 1
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(200), deadline=None)
 @given(st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3).filter(
     lambda v: max(map(abs, v)) > 1e-3), st.floats(4.0, 308.0))
 def test_any_command_beyond_the_wheels_reaches_max_wheel_speed(direction, exponent):
@@ -305,7 +306,7 @@ def test_poll_when_the_clock_goes_back():
     assert c.poll(T0 - 50 * 10 ** 9) is None
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(200), deadline=None)
 @given(st.lists(st.integers(0, 3 * PERIOD_NS), min_size=1, max_size=60))
 def test_poll_ticks_as_a_timer_of_the_clock(steps):
     """

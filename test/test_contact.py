@@ -8,6 +8,7 @@ contact.py's matrices, and bounded by the time step's error where the step has o
 import math
 
 from hypothesis import assume, given, settings, strategies as st
+from lanes import examples
 from mecanum_base.core.kinematics import MecanumKinematics
 from mecanum_base.core.params import BY_NAME, SIM
 from mecanum_base.physics.checks import combination_refusals
@@ -241,7 +242,7 @@ def test_with_height_the_front_pair_slips_first_at_the_load_transfer_limit():
     assert a_prev == pytest.approx(predicted, abs=3 * abs(da) + 1e-9)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3),
        st.lists(st.floats(-60.0, 60.0), min_size=4, max_size=4),
        st.floats(0.05, 2.0), st.floats(0.0, 0.3),
@@ -259,7 +260,7 @@ def test_friction_only_dissipates(twist, wheels, mu, hc, cxy):
     assert np.all(body.impulse * body.slip <= 1e-12)
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=examples(100), deadline=None)
 @given(st.integers(0, 2 ** 31), st.lists(st.floats(0.0, 2.0), min_size=4, max_size=4))
 def test_box_solve_meets_the_kkt_conditions(seed, cap):
     rng = np.random.default_rng(seed)
@@ -283,7 +284,7 @@ def test_box_solve_meets_the_kkt_conditions(seed, cap):
         assert 0.5 * trial @ A @ trial + b @ trial >= f - tol
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(st.sampled_from(['rigid_body', 'roller_contact']),
        st.one_of(st.lists(st.floats(-30.0, 30.0), min_size=4, max_size=4),
                  st.floats(-30.0, 30.0).map(lambda w: [w] * 4)),   # straight: 'fixed'
@@ -415,7 +416,7 @@ SCHEMA_BODY = st.fixed_dictionaries(dict(
 ROUNDOFF = 64 * EPS * MAX_CONDITION
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(200), deadline=None)
 @given(st.sampled_from(['rigid_body', 'roller_contact']), SCHEMA_BODY,
        st.lists(st.floats(-1.0, 1.0), min_size=7, max_size=7), st.floats(-3.0, 3.0))
 def test_coasting_never_gains_energy_anywhere_in_the_schema(model, p, state, log_speed):
@@ -437,7 +438,7 @@ def test_coasting_never_gains_energy_anywhere_in_the_schema(model, p, state, log
         energy = body.energy
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(st.sampled_from(['rigid_body', 'roller_contact']), SCHEMA_BODY,
        st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3), st.floats(-2.0, 1.0))
 def test_coasting_on_the_fast_paths_never_gains_energy(model, p, twist, log_speed):

@@ -3,6 +3,7 @@
 import math
 
 from hypothesis import example, given, settings, strategies as st
+from lanes import examples
 from mecanum_base.core.kinematics import MecanumKinematics, NULL_DIRECTION
 from mecanum_base.physics.paper import expm, kinetic_energy, mass_matrix, WheelDynamics
 from mecanum_base.physics.simulated_base import SimulatedBase
@@ -168,7 +169,7 @@ def test_energy_balance_along_a_run():
     assert sim.energy == pytest.approx(work - dissipated, abs=16 * EPS * 400 * scale)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=examples(40), deadline=None)
 @given(st.lists(st.floats(-40.0, 40.0), min_size=4, max_size=4),
        st.lists(st.floats(-40.0, 40.0), min_size=4, max_size=4))
 @example([0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 20.0])  # anti-windup brings u back to the limit

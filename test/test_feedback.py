@@ -13,6 +13,7 @@ import random
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from lanes import examples
 from mecanum_base.core.feedback import FeedbackPath, RESET_SLACK, Sample
 from mecanum_base.core.kinematics import MecanumKinematics, NULL_DIRECTION
 import numpy as np
@@ -195,7 +196,7 @@ def test_a_reordered_stream_integrates_each_interval_once():
     assert f.pose.x == pytest.approx(0.06, abs=4 * 8 * 1e-16)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(200), deadline=None)
 @given(st.lists(st.integers(0, 30), min_size=2, max_size=60), st.booleans())
 def test_reordered_or_repeated_never_more_than_in_order(indices, positions):
     """
@@ -470,7 +471,7 @@ def test_samples_ahead_that_disagree_are_each_dropped():
     assert f.newest_ns is None and f.clock_offset_ns == 0
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(200), deadline=None)
 @given(st.lists(st.tuples(st.booleans(), st.integers(0, 10 ** 6)), min_size=1, max_size=40))
 def test_odom_stamps_never_go_backwards_nor_far_ahead(events):
     """

@@ -20,6 +20,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
 from hypothesis import assume, given, HealthCheck, settings
 from hypothesis import strategies as st
+from lanes import examples
 from mecanum_base.core import params
 from mecanum_base.core.arrays import ARRAYS
 from mecanum_base.core.clock_watch import ClockWatch
@@ -57,11 +58,16 @@ ROBOT_PARAMS = [
 ]
 
 
+# The demo path's segments held a quarter of their time (1-1.5 s): each still spins up,
+# settles on its fast path and leaves it; more of the same steady state adds no case.
+HELD = 0.25
+
+
 def drive(step, periods, setpoint):
     """Drive the demo path's first segments: setpoint(i, w) then step() once per period."""
     for _, duration, twist in PATH[:4]:
         setpoint(KIN.inverse(*twist))
-        for _ in range(int(round(duration * periods))):
+        for _ in range(int(round(HELD * duration * periods))):
             yield step()
 
 
@@ -235,7 +241,7 @@ _PER_BASE = st.fixed_dictionaries({
     'initial_pose': st.lists(st.floats(-5.0, 5.0), min_size=3, max_size=3)})
 
 
-@settings(max_examples=25, deadline=None,
+@settings(max_examples=examples(25), deadline=None,
           suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow])
 @given(st.lists(_PER_BASE, min_size=2, max_size=4), st.sampled_from([250.0, 1000.0, 4000.0]),
        st.integers(0, 2 ** 31))
@@ -308,7 +314,7 @@ def test_a_clock_that_stands_still_for_the_timeout_has_stopped():
     assert not ClockWatch(0).update(ran, 100 * S)  # 0 disables
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(200), deadline=None)
 @given(st.lists(st.tuples(st.integers(1, 10 ** 9), st.integers(0, 10 ** 9 - 1)),
                 min_size=1, max_size=50))
 def test_a_clock_that_moves_never_stops(steps):

@@ -12,6 +12,7 @@ test_follow_cases.py.
 import math
 
 from hypothesis import given, settings, strategies as st
+from lanes import examples
 from mecanum_base.core.kinematics import MecanumKinematics
 from mecanum_base.core.odometry import Odometry
 from mecanum_base.follow.follower import Follower, Pose, Settings
@@ -168,7 +169,7 @@ def _check(schedule, bounds, tol=1e-6):
             assert lim == 0.0 or abs(vk) <= lim * (1 + tol) + 1e-9
 
 
-@settings(deadline=None, max_examples=30)
+@settings(deadline=None, max_examples=examples(30))
 @given(st.lists(st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-3, 3)),
                 min_size=2, max_size=6),
        st.floats(0.1, 1.0), st.one_of(st.just(0.0), st.floats(0.01, 1.0)),

@@ -12,6 +12,7 @@ import math
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from lanes import examples
 from mecanum_base.core.kinematics import MecanumKinematics
 from mecanum_base.physics.fleet import Fleet
 from mecanum_base.physics.fleet_process import FleetProcess
@@ -117,7 +118,7 @@ def test_a_ramp_reads_its_acceleration(yaw):
     assert np.all(r.angular_velocity == 0.0)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(st.floats(-1.5, 1.5), st.floats(-1.5, 1.5), st.floats(-4.0, 4.0),
        st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(-math.pi, math.pi))
 def test_a_steady_arc_reads_its_centripetal_force_at_any_point(vx, vy, wz, px, py, yaw):

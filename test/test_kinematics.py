@@ -11,6 +11,7 @@ import math
 
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+from lanes import examples
 from mecanum_base.core.kinematics import (desaturate, MecanumKinematics, NULL_DIRECTION,
                                           paper_to_ros, ros_to_paper)
 from mecanum_base.core.params import SCALE_RANGE
@@ -185,7 +186,7 @@ def test_desaturate_example():
     np.testing.assert_array_equal(w, [30.0, -15.0, 7.5, 0.0])
 
 
-@settings(max_examples=300)
+@settings(max_examples=examples(300))
 @given(st.lists(st.floats(-1e6, 1e6), min_size=4, max_size=4), st.floats(1e-3, 1e3))
 def test_desaturate_bound_is_exact(w, max_speed):
     scaled, _ = desaturate(w, max_speed)

@@ -11,6 +11,7 @@ import math
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from lanes import examples
 from mecanum_base.core.odometry import Odometry, se2_exp, wrap_angle
 import numpy as np
 import pytest
@@ -44,7 +45,7 @@ speed = st.floats(-2.0, 2.0)
 nonzero_rate = st.floats(0.05, 3.0).flatmap(lambda w: st.sampled_from([w, -w]))
 
 
-@settings(max_examples=200, deadline=None)  # loops of up to 400 steps
+@settings(max_examples=examples(200), deadline=None)  # loops of up to 400 steps
 @given(speed, speed, nonzero_rate, st.floats(0.001, 0.2), st.integers(1, 400))
 def test_constant_twist_follows_the_circle(vx, vy, wz, dt, n):
     odo = Odometry()

@@ -5,6 +5,7 @@ import os
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from lanes import examples
 from mecanum_base.core import params
 from mecanum_base.core.kinematics import desaturate, MecanumKinematics
 from mecanum_base.core.limits import TwistLimiter
@@ -190,7 +191,7 @@ def accepted(name):
 TWIST = st.floats(-1e100, 1e100)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(accepted('wheel_radius'), accepted('half_track_width'), accepted('half_wheelbase'),
        accepted('max_wheel_speed'), TWIST, TWIST, TWIST)
 def test_command_path_stays_finite(r, a, b, max_wheel_speed, vx, vy, wz):
@@ -204,7 +205,7 @@ def test_command_path_stays_finite(r, a, b, max_wheel_speed, vx, vy, wz):
     assert math.isfinite(kin.slip(wheels))
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(st.lists(accepted('linear.x.max_velocity'), min_size=3, max_size=3),
        st.lists(accepted('linear.x.max_acceleration'), min_size=3, max_size=3),
        accepted('command_rate'), st.floats(0.0, 2.0),
@@ -217,7 +218,7 @@ def test_limits_stay_finite(v_max, a_max, command_rate, periods, target, previou
     assert all(math.isfinite(c) for c in twist)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(200), deadline=None)
 @given(accepted('wheel_radius'), accepted('half_track_width'), accepted('half_wheelbase'),
        accepted('max_wheel_speed'), accepted('feedback_timeout'), st.data())
 def test_odometry_stays_finite(r, a, b, max_wheel_speed, feedback_timeout, data):

@@ -12,6 +12,7 @@ against noise and biases; the IMU early, late or gone.
 import math
 
 from hypothesis import given, settings, strategies as st
+from lanes import examples
 from mecanum_base.core.feedback import FeedbackPath, Sample
 from mecanum_base.core.kinematics import MecanumKinematics
 from mecanum_base.core.slip import (END, ImuSample, LEAK, Motion, OFF, ON, SlipCovariance,
@@ -199,7 +200,7 @@ def still(t):
 twists = st.tuples(st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(-1.0, 1.0))
 
 
-@settings(max_examples=30, deadline=None, derandomize=True)
+@settings(max_examples=examples(30), deadline=None, derandomize=True)
 @given(twists, st.floats(0.5, 3.0), st.floats(0.05, 0.3), st.floats(-math.pi, math.pi),
        st.floats(0.0, 0.05), st.floats(0.0, 0.005), st.integers(0, 2 ** 16))
 def test_a_slide_the_wheel_speeds_cannot_see_is_seen_and_measured(
@@ -227,7 +228,7 @@ def test_a_slide_the_wheel_speeds_cannot_see_is_seen_and_measured(
     assert after and not any(m.slipping for m in after)
 
 
-@settings(max_examples=20, deadline=None, derandomize=True)
+@settings(max_examples=examples(20), deadline=None, derandomize=True)
 @given(twists, st.floats(0.0, 0.05), st.floats(0.0, 0.005), st.integers(0, 2 ** 16))
 def test_an_imu_that_agrees_never_says_slip(twist, accel_noise, gyro_noise, seed):
     stream = Stream(twist, still, (accel_noise, gyro_noise), (0.3, 0.2, -0.02), seed)

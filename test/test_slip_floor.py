@@ -14,6 +14,7 @@ a worse floor at once and a better one slowly.
 import math
 
 from hypothesis import given, settings, strategies as st
+from lanes import examples
 from mecanum_base.core.params import BY_NAME
 from mecanum_base.core.slip import Motion
 from mecanum_base.follow.floor_estimate import (FloorEstimate, HOLD, MODEL, RETIME, RISE_TIME,
@@ -33,7 +34,7 @@ def estimate(**kw):
     return FloorEstimate(**{**D, **kw})
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1), st.floats(0.05, 1.5),
        st.floats(0.0, 0.2), st.floats(-0.05, 0.05), st.floats(-0.05, 0.05))
 def test_on_the_polytope_s_boundary_the_reading_is_its_mu(ax, ay, alpha, mu, h, cx, cy):
@@ -52,7 +53,7 @@ def test_on_the_polytope_s_boundary_the_reading_is_its_mu(ax, ay, alpha, mu, h, 
     assert floor.least(s * q) <= floor.needed(s * q) + 1e-12
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(st.lists(st.sampled_from((-1.0, 1.0)), min_size=4, max_size=4), st.floats(0.05, 1.5),
        st.floats(0.0, 0.2))
 def test_four_sliding_rollers_read_their_mu(signs, mu, h):
@@ -171,7 +172,7 @@ def test_without_adapt_traction_the_estimate_is_not_used():
     assert limit.used == 0.15
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=examples(30), deadline=None)
 @given(st.floats(0.05, 0.5), st.floats(1.05, 6.0), st.integers(5, 100))
 def test_a_better_floor_is_trusted_slowly(low, ratio, period_ms):
     """After a drop to low, an estimate ratio times better: approached over RISE_TIME."""

@@ -9,6 +9,7 @@ Rolling resistance, which the polytope leaves out, moves the bound by c_rr / mu 
 import math
 
 from hypothesis import given, settings, strategies as st
+from lanes import examples
 from mecanum_base.core.params import BY_NAME
 from mecanum_base.follow.traction import com_acceleration, Traction
 from mecanum_base.physics.contact import GRAVITY
@@ -124,7 +125,7 @@ def test_at_the_bound_no_slip_beyond_it_slip(direction, com):
     assert _drive(body, 1.2 * q)[0]
 
 
-@settings(deadline=None, max_examples=40)
+@settings(deadline=None, max_examples=examples(40))
 @given(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1), st.floats(0.05, 1.0),
        st.floats(0.0, 0.3), st.floats(0.05, 0.4), st.floats(0.05, 0.4),
        st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(-2.0, 2.0))

@@ -14,6 +14,7 @@ import struct
 from builtin_interfaces.msg import Time
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from lanes import examples
 from mecanum_base.core.stamps import set_stamp
 from mecanum_base.io.wire import ClockWire, ENCAPSULATION, JointStateWire, OdometryWire
 from nav_msgs.msg import Odometry
@@ -69,7 +70,7 @@ def odometry(ns, frame_id, child_frame_id, pose, twist, pose_covariance, twist_c
     return msg
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(names=NAMES, frame_id=TEXT, data=st.data())
 def test_joint_state_is_rclpys_serialization(names, frame_id, data):
     wire = JointStateWire(names, frame_id)
@@ -86,7 +87,7 @@ TWIST = st.tuples(FLOAT, FLOAT, FLOAT)
 COVARIANCE = st.lists(FLOAT, min_size=36, max_size=36)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 @given(frame_id=TEXT, child_frame_id=TEXT, pose_covariance=COVARIANCE,
        twist_covariance=COVARIANCE, data=st.data())
 def test_odometry_is_rclpys_serialization(frame_id, child_frame_id, pose_covariance,
@@ -105,7 +106,7 @@ def test_odometry_covariance_defaults_to_zero():
     assert_same_message(OdometryWire('odom', 'base_link').message(10, 1, 2, 3, 4, 5, 6), msg)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(200), deadline=None)
 @given(ns=NS)
 def test_clock_is_rclpys_serialization(ns):
     msg = Clock()

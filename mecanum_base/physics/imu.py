@@ -196,10 +196,11 @@ class Imu:
         self.yaw = np.append(self.yaw, float(yaw) + config.yaw)
         self.age = np.append(self.age, 0.0)
         self._start_noise(len(self.configs) - 1)
-        self._build()
+        self._built = False  # laid out when next read: adding N bases is O(N), not O(N^2)
 
     def on(self):
         """Whether any of the IMUs reads (an imu_rate above 0)."""
+        self._laid_out()
         return bool(self._k.any())
 
     def hold(self, twists):
@@ -236,8 +237,14 @@ class Imu:
         self.unit_bias[:, i] = rng.standard_normal(_AXES)
         self.walk[:, i] = 0.0
 
+    def _laid_out(self):
+        """Lay the configurations out (`_build`) if a base was added since."""
+        if not self._built:
+            self._build()
+
     def _build(self):
         """Lay the configurations out as arrays over the robot axis."""
+        self._built = True
         cfg = self.configs
 
         def cols(name, rows):
@@ -258,6 +265,7 @@ class Imu:
 
         Returns the Readings of the samples completed in them.
         """
+        self._laid_out()
         moves = np.asarray(moves, dtype=float)
         n = moves.shape[0]
         if n == 0 or not self._k.any():
