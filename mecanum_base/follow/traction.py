@@ -47,10 +47,10 @@ loops' overshoot (test_traction.py).
 
 import math
 
+from mecanum_base.core.constants import GRAVITY
+from mecanum_base.core.kinematics import NULL_DIRECTION
 import numpy as np
 
-GRAVITY = 9.80665  # standard gravity [m/s^2], as contact.py
-NULL_DIRECTION = np.array([1.0, 1.0, -1.0, -1.0])
 _S = math.sqrt(0.5) * np.array([[1.0, 1.0], [1.0, -1.0], [1.0, 1.0], [1.0, -1.0]])
 
 

@@ -80,12 +80,12 @@ import itertools
 import math
 
 from mecanum_base.core.arrays import ARRAYS, compile_steps
+from mecanum_base.core.constants import GRAVITY
 from mecanum_base.core.odometry import pose_step
 from mecanum_base.physics.body import Body
 from mecanum_base.physics.esc import pi_step
 import numpy as np
 
-GRAVITY = 9.80665  # standard gravity [m/s^2]
 SQRT1_2 = math.sqrt(0.5)
 ROLLER_ANGLE = 45.0  # the paper's rollers [deg from the wheel's axle]
 
