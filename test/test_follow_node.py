@@ -59,6 +59,14 @@ def _start(launch, test_node, ns, sim=None, follower=None, driver_args=()):
     ready = diagnostics(diag, name, lambda v: v.get('pose_type') == 'nav_msgs/msg/Odometry'
                         and 0.0 <= v.get('pose_age', -1.0) < 1.0, timeout=30.0)
     assert ready is not None, [p.output() for p in procs]
+    # the chain discovered end to end before a path (Fast DDS may take ~3 s to match a new
+    # process: a path sent before the driver hears the follower, or the sim the driver, is
+    # followed late, re-timed from a base that stood still): the driver sees the follower's
+    # cmd_vel and the sim the driver's wheel_commands, each in its own graph
+    for node, topic in (('mecanum_driver', 'cmd_vel'), ('mecanum_sim', 'wheel_commands')):
+        seen = diagnostics(diag, '%s/%s: topics' % (ns, node), lambda v: any(
+            k.endswith(topic + '.publishers') and v[k] == 1 for k in v), timeout=30.0)
+        assert seen is not None, (node, topic, [p.output() for p in procs])
     pub = test_node.publisher(Path, ns + '/path')
     assert test_node.wait_for_subscribers(pub)
     assert truth.wait_count(1)
