@@ -39,9 +39,9 @@ from builtin_interfaces.msg import Time as TimeMsg  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from mecanum_base.core.kinematics import MecanumKinematics  # noqa: E402
 from mecanum_base.core.odometry import Odometry  # noqa: E402
+from mecanum_base.core.stamps import stamp_to_sec  # noqa: E402
 from mecanum_base.io.wire import ClockWire, JointStateWire, OdometryWire  # noqa: E402
 from mecanum_base.physics.simulated_base import SimulatedBase  # noqa: E402
-from mecanum_base.ros.reporting import stamp_to_sec  # noqa: E402
 from mecanum_base.tools.demo import PATH  # noqa: E402
 from mecanum_base.tools.harness import (Collector, diagnostics, NodeProcess, ros_env,  # noqa: E402
                                         TestNode)

@@ -17,9 +17,9 @@ import time
 
 from geometry_msgs.msg import PoseStamped, Twist
 from mecanum_base.core import params
+from mecanum_base.core.stamps import stamp_to_sec
 from mecanum_base.io import bag
 from mecanum_base.ros.recorder import run_topics, write_message
-from mecanum_base.ros.reporting import stamp_to_sec
 from mecanum_base.tools.demo import PATH
 from mecanum_base.tools.harness import LIB_DIR, ros_env, wait_until
 from nav_msgs.msg import Odometry

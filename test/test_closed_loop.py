@@ -11,7 +11,7 @@ import time
 from geometry_msgs.msg import Twist
 from mecanum_base.core.odometry import wrap_angle, yaw_of_quaternion
 from mecanum_base.core.params import BY_NAME
-from mecanum_base.ros.reporting import stamp_to_sec
+from mecanum_base.core.stamps import stamp_to_sec
 from mecanum_base.tools.harness import wait_until
 from nav_msgs.msg import Odometry
 import numpy as np

@@ -18,7 +18,7 @@ from drivers import _ns, assert_no_jump, assert_pose, clock_ticks, D, Driver, EP
     JOINTS, K, KIN, NS_PER_S, PERIOD, play, pose, R, T0_NS
 from mecanum_base.core.kinematics import MecanumKinematics
 from mecanum_base.core.params import BY_NAME
-from mecanum_base.ros.reporting import stamp_to_sec
+from mecanum_base.core.stamps import stamp_to_sec
 from mecanum_base.tools.harness import diagnostics, NodeProcess, wait_until
 import numpy as np
 import pytest

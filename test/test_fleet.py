@@ -27,13 +27,13 @@ from mecanum_base.core.clock_watch import ClockWatch
 from mecanum_base.core.kinematics import MecanumKinematics
 from mecanum_base.core.odometry import yaw_of_quaternion
 from mecanum_base.core.params import BY_NAME, SIM
+from mecanum_base.core.stamps import stamp_to_sec
 from mecanum_base.physics import contact
 from mecanum_base.physics.checks import combination_refusals
 from mecanum_base.physics.fleet import (_Batch, Fleet, FleetInterface, MIN_BATCH, PER_ROBOT,
                                         SHARED)
 from mecanum_base.physics.fleet_process import FleetProcess
 from mecanum_base.physics.simulated_base import SimulatedBase
-from mecanum_base.ros.reporting import stamp_to_sec
 from mecanum_base.tools.demo import PATH
 from mecanum_base.tools.harness import CONFIG, diagnostics, LIB_DIR, SHARE_DIR, wait_until
 from mecanum_base.tools.launch_plan import fleet_plan, parameter_files, robot_names, Start

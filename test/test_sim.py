@@ -6,9 +6,9 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from mecanum_base.core.kinematics import MecanumKinematics
 from mecanum_base.core.params import BY_NAME
+from mecanum_base.core.stamps import stamp_to_sec
 from mecanum_base.physics.fleet import Fleet
 from mecanum_base.physics.paper import mass_matrix
-from mecanum_base.ros.reporting import stamp_to_sec
 from mecanum_base.tools.harness import diagnostics, wait_until
 from nav_msgs.msg import Odometry
 import numpy as np

@@ -20,3 +20,8 @@ def set_stamp(stamp, ns):
     """Write integer nanoseconds into the stamp (sec, nanosec) in place; returns it."""
     stamp.sec, stamp.nanosec = divmod(int(ns), NS_PER_S)
     return stamp
+
+
+def stamp_to_sec(stamp):
+    """Return the stamp as float seconds (for tests and reports; the nodes keep ns)."""
+    return stamp_ns(stamp) * 1e-9

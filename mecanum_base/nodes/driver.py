@@ -25,7 +25,7 @@ from mecanum_base.follow.floor_estimate import FloorEstimate
 from mecanum_base.ros.parameters import declare_schema
 from mecanum_base.ros.reporting import (BadInput, cmd_vel_rule, diagnostic_status, sole_publisher,
                                         started)
-from mecanum_base.ros.runtime import main_for
+from mecanum_base.ros.runtime import main_for, timer_every
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
@@ -154,12 +154,9 @@ class MecanumDriver(Node):
             self._tf_msg = TFMessage(transforms=[t])
         if self.clock_stepped:
             pass  # polled at each /clock
-        elif self.command_timer is None:
-            self.command_timer = self.create_timer(period_ns * 1e-9, self._on_command_timer)
-        elif self.command_timer.timer_period_ns != period_ns:
-            # changed in place: the tick already due still comes (a timer re-created at
-            # every change of a storm of sets would never fire)
-            self.command_timer.timer_period_ns = period_ns
+        else:  # changed in place (timer_every: a storm of sets must not starve it)
+            self.command_timer = timer_every(self, self.command_timer, period_ns,
+                                             self._on_command_timer)
         if p['cmd_vel_timeout'] != old.get('cmd_vel_timeout') and not self.clock_stepped:
             self._arm_deadline()
 

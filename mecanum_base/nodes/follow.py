@@ -25,7 +25,7 @@ from mecanum_base.follow.traction import Traction
 from mecanum_base.io.messages import ODOMETRY, POSE_STAMPED, reference_pose
 from mecanum_base.ros.parameters import declare_schema
 from mecanum_base.ros.reporting import BadInput, diagnostic_status, sole_publisher, started
-from mecanum_base.ros.runtime import main_for
+from mecanum_base.ros.runtime import main_for, timer_every
 from nav_msgs.msg import Odometry, Path
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -117,11 +117,7 @@ class MecanumFollow(Node):
                                        're-timed with mu %g' % (
                                            traction.mu, ', adapt_traction %s' % str(
                                                self.limit.adapt).lower(), self.limit.used))
-        period = 1.0 / p['command_rate']
-        if self.timer is None or abs(self.timer.timer_period_ns - period * 1e9) > 1:
-            if self.timer is not None:
-                self.destroy_timer(self.timer)
-            self.timer = self.create_timer(period, self._tick)
+        self.timer = timer_every(self, self.timer, round(1e9 / p['command_rate']), self._tick)
 
     # The pose source -------------------------------------------------------------------
 

@@ -11,7 +11,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
-from mecanum_base.core.stamps import set_stamp, stamp_ns
+from mecanum_base.core.stamps import set_stamp
 from mecanum_base.core.topic_watch import Rule, TopicWatch
 from mecanum_base.io.bag import type_name
 from rclpy.clock import Clock, ClockType
@@ -156,8 +156,3 @@ def started(node, mode, rules, now_ns=None):
     watcher = TopicWatcher(node, rules, now_ns=now_ns)
     node.get_logger().info(start_up_line(node, mode))
     return watcher
-
-
-def stamp_to_sec(stamp):
-    """builtin_interfaces/Time -> float seconds (for tests and reports; the nodes keep ns)."""
-    return stamp_ns(stamp) * 1e-9

@@ -26,6 +26,22 @@ except ImportError:  # pragma: no cover
 SLICE = 0.1
 
 
+def timer_every(node, timer, period_ns, callback, **kwargs):
+    """
+    Return a timer of node calling callback every period_ns: timer, its period changed in place.
+
+    None: a new one (kwargs to create_timer: clock=). In place, not re-created: the tick
+    already due still comes, where a timer re-created at every change of a storm of
+    parameter sets would never fire.
+    """
+    period_ns = int(period_ns)
+    if timer is None:
+        return node.create_timer(period_ns * 1e-9, callback, **kwargs)
+    if timer.timer_period_ns != period_ns:
+        timer.timer_period_ns = period_ns
+    return timer
+
+
 def make_executor(node=None):
     """
     Return the executor the node spins in.
