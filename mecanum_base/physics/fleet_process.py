@@ -272,8 +272,10 @@ class FleetProcess(FleetInterface):
         self._ops = {}
         try:
             self._conn.send((what, ops))
-        except OSError as e:
-            raise WorkerError('the physics process is gone (%s)' % e) from None
+        except OSError as e:  # found dead while sending: the same end as while receiving
+            self._process.join(1.0)
+            raise WorkerError('the physics process died (exit code %s; %s)'
+                              % (self._process.exitcode, e.strerror or e)) from None
 
     def _receive(self):
         """Wait for the next batch; grant one more."""
