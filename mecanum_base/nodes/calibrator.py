@@ -8,15 +8,15 @@ calibration/routine.py's Routine, given the node clock's time; the wait for the 
 steady clock's. Frames: ROS (REP 103/105).
 """
 
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import Twist
 from mecanum_base.calibration.fit import CalibrationError
 from mecanum_base.calibration.report import describe, GEOMETRY, geometry_of, Samples
 from mecanum_base.calibration.routine import Routine, routine
 from mecanum_base.core.stamps import NS_PER_S
 from mecanum_base.io.messages import ODOMETRY, POSE_STAMPED, reference_pose
 from mecanum_base.nodes.calibrate import load_overrides
+from mecanum_base.ros.graph import pose_source, POSE_TYPES
 from mecanum_base.ros.recorder import Recorder
-from nav_msgs.msg import Odometry
 from rcl_interfaces.srv import GetParameters
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -158,16 +158,14 @@ class Calibrator(Node):
     def _wait_for_graph(self):
         waited = (self.steady.now().nanoseconds - self.started_ns) / NS_PER_S
         if self.ref_type is None:
-            types = dict(self.get_topic_names_and_types()).get(self.reference, [])
-            known = [t for t in types if t in (ODOMETRY, POSE_STAMPED)]
-            if types and not known:
+            found, types = pose_source(self, self.reference)
+            if types and not found:
                 return self._fail('reference %s is a %s, not a %s or %s' % (
                     self.reference, types, ODOMETRY, POSE_STAMPED))
-            if known:
-                self.ref_type = known[0]
-                self.create_subscription(
-                    Odometry if self.ref_type == ODOMETRY else PoseStamped,
-                    self.opts.reference, self._on_reference, QoSProfile(depth=1000))
+            if found:
+                self.ref_type = found
+                self.create_subscription(POSE_TYPES[found], self.opts.reference,
+                                         self._on_reference, QoSProfile(depth=1000))
         if self.geometry is None and self.cmd_pub.get_subscription_count() > 0:
             self._ask_driver()
             if self.state != 'waiting':

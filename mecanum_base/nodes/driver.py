@@ -6,7 +6,6 @@ odometry (the gyro's heading while the base slides; covariances grown by the sli
 the floor's traction estimated (follow/floor_estimate.py) on `traction`.
 """
 
-import array
 import math
 
 from builtin_interfaces.msg import Time
@@ -22,7 +21,7 @@ from mecanum_base.core.params import DRIVER
 from mecanum_base.core.slip import ImuSample
 from mecanum_base.core.stamps import set_stamp, stamp_ns
 from mecanum_base.follow.floor_estimate import FloorEstimate
-from mecanum_base.ros.parameters import declare_schema
+from mecanum_base.ros.parameters import declare_schema, plain
 from mecanum_base.ros.reporting import (BadInput, cmd_vel_rule, diagnostic_status, sole_publisher,
                                         started)
 from mecanum_base.ros.runtime import main_for, timer_every
@@ -115,7 +114,7 @@ class MecanumDriver(Node):
     def _configure(self, values=None):
         """Configure paths and timers from the parameters (a set that changes none: no-op)."""
         names = self.p if values is None else values
-        p = {name: _plain(self.get_parameter(name).value) for name in names}
+        p = {name: plain(self.get_parameter(name).value) for name in names}
         if p == self.p:
             return
         old, self.p = self.p or {}, p
@@ -502,11 +501,6 @@ class MecanumDriver(Node):
         msg.header.stamp = now.to_msg()
         msg.status = [diagnostic_status(self.get_fully_qualified_name(), level, message, values)]
         self.diag_pub.publish(msg)
-
-
-def _plain(value):
-    """Give a parameter's value as the schema has it (rclpy hands double arrays as array)."""
-    return list(value) if isinstance(value, array.array) else value
 
 
 main = main_for(MecanumDriver)

@@ -23,10 +23,11 @@ from mecanum_base.follow.path import clean, PathError
 from mecanum_base.follow.timing import BOUNDS, Bounds
 from mecanum_base.follow.traction import Traction
 from mecanum_base.io.messages import ODOMETRY, POSE_STAMPED, reference_pose
+from mecanum_base.ros.graph import pose_source, POSE_TYPES
 from mecanum_base.ros.parameters import declare_schema
 from mecanum_base.ros.reporting import BadInput, diagnostic_status, sole_publisher, started
 from mecanum_base.ros.runtime import main_for, timer_every
-from nav_msgs.msg import Odometry, Path
+from nav_msgs.msg import Path
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -122,12 +123,10 @@ class MecanumFollow(Node):
     # The pose source -------------------------------------------------------------------
 
     def _find_pose_source(self):
-        types = dict(self.get_topic_names_and_types()).get(self.pose_topic, [])
-        known = [t for t in types if t in (ODOMETRY, POSE_STAMPED)]
-        if known:
-            self.pose_type = known[0]
-            self.create_subscription(Odometry if self.pose_type == ODOMETRY else PoseStamped,
-                                     self.p['pose_topic'], self._on_pose, 10)
+        found, types = pose_source(self, self.pose_topic)
+        if found:
+            self.pose_type = found
+            self.create_subscription(POSE_TYPES[found], self.p['pose_topic'], self._on_pose, 10)
             self.destroy_timer(self.graph_timer)
             self.get_logger().info('pose source %s (%s)' % (self.pose_topic, self.pose_type))
         elif types:

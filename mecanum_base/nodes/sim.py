@@ -9,7 +9,6 @@ on one clock (fleet.Fleet), one /clock. As fast as it can (real_time_factor 0), 
 steps in a process of its own (fleet_process.FleetProcess) while the node publishes.
 """
 
-import array
 import math
 import os
 import time
@@ -24,7 +23,7 @@ from mecanum_base.physics.contact import GRAVITY
 from mecanum_base.physics.fleet import Fleet, PER_ROBOT, SHARED
 from mecanum_base.physics.fleet_process import FleetProcess, WorkerError
 from mecanum_base.physics.imu import covariances
-from mecanum_base.ros.parameters import declare_schema
+from mecanum_base.ros.parameters import declare_schema, plain
 from mecanum_base.ros.reporting import BadInput, diagnostic_status, sole_publisher, started
 from mecanum_base.ros.runtime import main_for
 from nav_msgs.msg import Odometry
@@ -41,11 +40,6 @@ _WATCH_PERIOD = 0.05  # how often the steady watchdog looks at the node clock [w
 _OWN = PER_ROBOT + ('tf_frame_prefix', 'odom_frame_id', 'base_frame_id', 'command_timeout',
                     'wheel_joint_names')
 _TIMING = SHARED + ('real_time_factor',)  # a change of these re-times the tick
-
-
-def _plain(value):
-    """Return a parameter value as the schema holds it (a list, not an array.array)."""
-    return list(value) if isinstance(value, array.array) else value
 
 
 # A command timeout of simulated time can end between every two commands of a sender on the
@@ -184,7 +178,7 @@ class MecanumSim(Node):
         time and the tick go on. The tick is re-timed only when its period changes
         (physics_rate, feedback_rate, real_time_factor), and the time re-anchored only then.
         """
-        p = {name: _plain(self.get_parameter(name).value) for name in self.p}
+        p = {name: plain(self.get_parameter(name).value) for name in self.p}
         p['robots'] = p['robots'] or []
         self.p = p
         per_robot = [self._robot_values(p, r.name) for r in self.robots]

@@ -64,6 +64,11 @@ def _no_scopes(values):
     return {}
 
 
+def plain(value):
+    """Return a parameter's value as the schema holds it (a list, not rclpy's array.array)."""
+    return value.tolist() if isinstance(value, array) else value
+
+
 def declare_schema(node, role, on_change, scopes=_no_scopes):
     """
     Declare the role's parameters from the schema; returns {name: value}.
@@ -125,7 +130,7 @@ def declare_schema(node, role, on_change, scopes=_no_scopes):
             text = pending.pop(p.name, None)
             if text is not None:
                 kept = node.get_parameter(p.name).value
-                kept = kept.tolist() if isinstance(kept, array) else kept  # as the user wrote it
+                kept = plain(kept)  # as the user wrote it
                 logger.warning(text + ('; keeping %r' % (kept,) if kept is not None else
                                        '; keeping it not set (the shared value)'))
                 return SetParametersResult(successful=False, reason=text)
